@@ -1,0 +1,7 @@
+"""``python -m adaptive_spring`` runs the ``aspring`` command line."""
+
+import sys
+
+from adaptive_spring.cli import main
+
+sys.exit(main())

@@ -1,0 +1,147 @@
+"""The ``aspring`` command line: a thin layer over the library.
+
+Exit codes: 0 success; 1 ``--check`` found drift; 2 bad input (one-line ``error:``
+message, no traceback); 3 some sweep rows failed; 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from typer.exceptions import TyperException
+
+from adaptive_spring.errors import AspringError
+
+app = typer.Typer(
+    name="aspring",
+    help="Energy-optimal parallel knee springs: MuJoCo twin sweeps, log fits, bench bridge.",
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+
+EXIT_DRIFT, EXIT_INPUT, EXIT_FAILED_ROWS = 1, 2, 3
+
+
+def _err(msg: str) -> None:
+    typer.echo(msg, err=True)
+
+
+@app.command()
+def sweep(
+    config: Annotated[Path, typer.Argument(help="sweep YAML (see configs/table1.yaml)")],
+    out: Annotated[Path | None, typer.Option(help="output folder [results/<name>]")] = None,
+    check: Annotated[
+        Path | None, typer.Option(help="reference table.csv: exit 1 if ratio, k or alpha0 drift")
+    ] = None,
+    rtol: Annotated[float, typer.Option(help="relative tolerance for --check")] = 0.02,
+    plots: Annotated[bool, typer.Option(help="write the PNG plots")] = True,
+    threads: Annotated[int | None, typer.Option(help="simulation threads [all cores]")] = None,
+    quiet: Annotated[bool, typer.Option(help="no progress lines")] = False,
+) -> None:
+    """Run every scenario: baseline, closed-form fit, spring re-run, refinement, table."""
+    from adaptive_spring.config import load_config
+    from adaptive_spring.report import check as check_table
+    from adaptive_spring.report import drift_table, read_table, table_md, write_results
+    from adaptive_spring.sweep import run_sweep
+
+    if not rtol >= 0:
+        raise AspringError(f"--rtol must be >= 0, got {rtol}")
+    if threads is not None and threads < 0:
+        raise AspringError(f"--threads must be >= 0, got {threads}")
+    t0 = time.perf_counter()
+    cfg = load_config(config)
+    reference = read_table(check) if check is not None else None
+    out_dir = out or Path("results") / cfg.name
+    outcomes = run_sweep(cfg, progress=None if quiet else _err, nthread=threads)
+    written = write_results(cfg, outcomes, out_dir, wall_s=time.perf_counter() - t0, plots=plots)
+    rows = [o.row for o in outcomes]
+    typer.echo(table_md(rows), nl=False)
+    if not quiet:
+        _err(f"wrote {len(written)} files to {out_dir}/")
+    failed = [o for o in outcomes if o.status != "ok"]
+    for o in failed:
+        _err(f"row {o.label} failed: {o.reason}")
+    if reference is not None:
+        drift = check_table(rows, reference, rtol=rtol)
+        if drift:
+            _err(f"check against {check}: {len(drift)} value(s) moved beyond rtol={rtol}:")
+            _err(drift_table(drift))
+            raise typer.Exit(EXIT_DRIFT)
+        _err(f"check against {check}: ratio, k and alpha0 of {len(rows)} rows within rtol={rtol}")
+    if failed:
+        raise typer.Exit(EXIT_FAILED_ROWS)
+
+
+@app.command()
+def simulate(
+    out: Annotated[Path, typer.Option(help="log CSV to write (read by `aspring fit`)")],
+    m: Annotated[float, typer.Option("--m", help="upper-body mass, kg")] = 4.1,
+    T: Annotated[float, typer.Option("--T", help="period, s")] = 1.88,
+    A: Annotated[float, typer.Option("--A", help="amplitude, m")] = 0.05,
+    h0: Annotated[float, typer.Option("--h0", help="mean base height, m")] = 0.2,
+    k: Annotated[float, typer.Option("--k", help="knee spring stiffness, N*m/rad")] = 0.0,
+    ref: Annotated[float, typer.Option("--ref", help="spring equilibrium alpha0, rad")] = 0.0,
+    duration: Annotated[float, typer.Option(help="logged time, s")] = 10.0,
+    timestep: Annotated[float, typer.Option(help="physics timestep, s")] = 0.001,
+    integrator: Annotated[str, typer.Option(help="MuJoCo integrator")] = "implicitfast",
+    as_json: Annotated[bool, typer.Option("--json", help="print a JSON summary")] = False,
+) -> None:
+    """One run of a scenario, with an optional knee spring; writes a 100 Hz log CSV."""
+    from adaptive_spring.experiment import Scenario, require_ok, run
+    from adaptive_spring.model import Stand
+    from adaptive_spring.report import write_run
+
+    scenario = Scenario(m=m, T=T, A=A, h0=h0, duration=duration, timestep=timestep,
+                        integrator=integrator)  # fmt: skip
+    scenario.validate()
+    result = require_ok(run(Stand(), scenario, k=k, ref=ref))
+    write_run(result, out)
+    summary = {**result.summary(), "log": str(out)}
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+    else:
+        s, e = result.window
+        typer.echo(
+            f"wrote {out}: E = {result.E:.3f} J, P = {result.P:.3f} W over samples [{s}, {e}) "
+            f"({result.n_cycles} cycles), spring k = {k:g} N*m/rad, ref = {ref:g} rad"
+        )
+
+
+def _register_plugins() -> None:
+    import importlib
+
+    for name in ("adaptive_spring.fit_cli", "adaptive_spring.bench.cli"):
+        try:  # TODO(lead): make strict once both exist
+            importlib.import_module(name).register(app)
+        except ModuleNotFoundError:
+            pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: runs the app and turns every input error into one line and exit 2."""
+    try:
+        _register_plugins()
+        rv = app(args=argv, prog_name="aspring", standalone_mode=False)
+    except typer.Exit as e:
+        return e.exit_code
+    except (typer.Abort, KeyboardInterrupt):
+        _err("interrupted")
+        return 130
+    except TyperException as e:  # usage errors: unknown option, bad value, ...
+        msg = e.format_message().splitlines()
+        _err(f"error: {msg[0] if msg else type(e).__name__}")
+        return EXIT_INPUT
+    except AspringError as e:
+        _err(f"error: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
+        return EXIT_INPUT
+    return rv if isinstance(rv, int) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

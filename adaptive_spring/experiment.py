@@ -1,0 +1,437 @@
+"""One run of the stand: warm-up, a logged window at the control rate, and its energy.
+
+Semantics of a run (all SI units, radians):
+
+- The base-height reference ``h(t) = h0 + A*sin(2*pi*t/T)`` is converted by the IK
+  into joint references, which are updated at ``control_rate`` (100 Hz) and held in
+  between. The PD runs inside MuJoCo at every physics step, as position actuators
+  with ``kp = 300``, ``kv = 1`` and ``ctrl = q_ref + (kv/kp)*qdot_ref``.
+- The state starts at ``t = -warmup`` in the IK pose with the reference velocities.
+  ``warmup`` is ``warmup_min`` (5 s) rounded up to whole periods, so the start-up
+  transient dies out (the PD-held stand rings at ~3.8 Hz, decaying in ~1 s) and
+  logging starts at phase 0.
+- Then ``duration`` (10 s) is logged at the control rate: sample ``i`` is taken at
+  ``t_i = i/control_rate`` right after the reference update, i.e. it is exactly what
+  the PD applies during the first physics step of that control interval.
+- Energy is taken over whole cycles: the first ``n_cycles = floor(duration/T)``
+  periods of the log, samples ``[0, round(n_cycles*T*rate))``. The Joule energy is
+  ``E = K*sum(tau_motor**2)*dt`` with ``dt = 1/control_rate``; ``P = E/window``.
+
+Torque sign: positive in the joint's positive direction. Knee angle ``alpha``: the
+authors' convention, 0 at a knee bend of 2.73 rad, negative extends the leg. The knee
+spring torque is ``tau_spring = -k*(alpha - ref)``, MuJoCo's ``qfrc_spring``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import mujoco
+import numpy as np
+
+from adaptive_spring import constants as C
+from adaptive_spring.energy import joule_energy, mean_power
+from adaptive_spring.errors import ConfigError, SimulationError
+from adaptive_spring.model import Stand
+from adaptive_spring.trajectory import base_height, check_reachable, leg_ik, position_control
+
+LOG_COLUMNS = (
+    "t",
+    "h",
+    "h_ref",
+    "hip_roll",
+    "hip_pitch",
+    "alpha",
+    "alpha_ref",
+    "alpha_dot",
+    "tau_motor",
+    "tau_spring",
+)
+LOG_UNITS = {
+    "t": "s",
+    "h": "m",
+    "h_ref": "m",
+    "hip_roll": "rad",
+    "hip_pitch": "rad",
+    "alpha": "rad",
+    "alpha_ref": "rad",
+    "alpha_dot": "rad/s",
+    "tau_motor": "N*m",
+    "tau_spring": "N*m",
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One task of the stand and the numerics it is simulated with.
+
+    m: upper-body mass, kg. T: period, s. A: amplitude, m. h0: mean base height, m.
+    duration: logged time, s. warmup_min: minimum warm-up, s (rounded up to whole
+    periods). timestep: physics step, s. integrator: MuJoCo integrator name.
+    control_rate: reference update and logging rate, Hz. K: Joule-model constant.
+    """
+
+    m: float = C.UPPER_BODY_MASS
+    T: float = 1.88
+    A: float = 0.05
+    h0: float = 0.2
+    duration: float = C.DURATION
+    warmup_min: float = C.WARMUP_MIN
+    timestep: float = C.TIMESTEP
+    integrator: str = C.INTEGRATOR
+    control_rate: float = C.CONTROL_RATE
+    K: float = C.K_JOULE
+
+    def validate(self) -> None:
+        """Raise ConfigError naming the first non-physical field."""
+        for name in ("m", "T", "duration", "timestep", "control_rate", "K"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be a finite number > 0, got {v!r}")
+        for name in ("A", "warmup_min"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.duration < self.T:
+            raise ConfigError(f"duration={self.duration} s is shorter than one period T={self.T} s")
+        ratio = 1.0 / (self.control_rate * self.timestep)
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError(
+                f"timestep={self.timestep} s must divide the control period "
+                f"1/control_rate={1 / self.control_rate} s"
+            )
+        check_reachable(h0=self.h0, A=self.A)
+
+    @property
+    def steps_per_tick(self) -> int:
+        return round(1.0 / (self.control_rate * self.timestep))
+
+    @property
+    def warmup(self) -> float:
+        """Warm-up duration, s: ``warmup_min`` rounded up to whole periods (at least one)."""
+        return max(1, math.ceil(self.warmup_min / self.T - 1e-9)) * self.T
+
+    @property
+    def n_cycles(self) -> int:
+        """Whole periods in the logged duration."""
+        return int(math.floor(self.duration / self.T + 1e-9))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class RunResult:
+    """A logged run and its energy over whole cycles.
+
+    log: column name -> (n,) array, columns ``LOG_COLUMNS``. window: (start, end)
+    sample indices of the whole-cycle energy window, end excluded. E: Joule energy
+    over the window, J. P: mean power over the window, W. k, ref: the knee spring
+    (N*m/rad, rad). status: "ok" or "failed"; reason says why a run failed.
+    """
+
+    scenario: Scenario
+    k: float
+    ref: float
+    log: dict[str, np.ndarray]
+    window: tuple[int, int]
+    n_cycles: int
+    E: float
+    P: float
+    status: str = "ok"
+    reason: str = ""
+    wall_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.scenario.control_rate
+
+    def windowed(self, column: str) -> np.ndarray:
+        s, e = self.window
+        return self.log[column][s:e]
+
+    def summary(self) -> dict:
+        """JSON-ready summary with the run's conventions."""
+        s = self.scenario
+        return {
+            "E": self.E,
+            "P": self.P,
+            "k": self.k,
+            "ref": self.ref,
+            "window": list(self.window),
+            "window_s": [self.window[0] * self.dt, self.window[1] * self.dt],
+            "n_cycles": self.n_cycles,
+            "status": self.status,
+            "reason": self.reason,
+            "scenario": s.to_dict(),
+            "conventions": conventions(s),
+        }
+
+
+def conventions(s: Scenario) -> dict:
+    """The conventions every output carries."""
+    return {
+        "units": "SI (m, kg, s, N*m), angles in rad",
+        "torque_sign": "positive in the joint's positive direction; tau_motor is the knee actuator",
+        "angle_zero": "alpha = 0 at a knee bend of 2.73 rad from straight (authors' CAD pose); "
+        "negative alpha extends the leg",
+        "spring": "tau_spring = -k*(alpha - ref), k >= 0",
+        "height": "h = slider coordinate, positive up; hip-to-foot distance = 0.105 m + h",
+        "timestep_s": s.timestep,
+        "integrator": s.integrator,
+        "control_rate_hz": s.control_rate,
+        "pd": {"kp": C.KP, "kv": C.KV, "ctrl": "q_ref + (kv/kp)*qdot_ref, held between updates"},
+        "warmup_s": s.warmup,
+        "logged_s": s.duration,
+        "energy": f"E = K*sum(tau_motor^2)*dt, K = {s.K}, dt = {1 / s.control_rate} s, "
+        "over whole cycles from t = 0",
+        "sample_instant": "right after each reference update",
+    }
+
+
+def configure(stand: Stand, scenario: Scenario, *, k: float, ref: float) -> None:
+    """Apply a scenario's mass, numerics and a spring to the stand, without recompiling."""
+    scenario.validate()
+    if stand.mass != scenario.m:
+        stand.set_mass(scenario.m)
+    stand.set_timestep(scenario.timestep)
+    stand.set_integrator(scenario.integrator)
+    stand.set_spring(k=k, ref=ref)
+
+
+def references(scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """h_ref (n,), q_ref (n, 3) and ctrl (n, 3) at times t (s)."""
+    h, hdot = base_height(t, h0=scenario.h0, A=scenario.A, T=scenario.T)
+    q, qdot = leg_ik(h, hdot)
+    return h, q, position_control(q, qdot), hdot, qdot
+
+
+def reset(stand: Stand, scenario: Scenario, t0: float) -> None:
+    """Put the stand in the IK pose of time t0 with the reference velocities."""
+    m, d = stand.model, stand.data
+    mujoco.mj_resetData(m, d)
+    h, q, _, hdot, qdot = references(scenario, np.array([t0]))
+    d.qpos[stand.slider_qpos] = h[0]
+    d.qvel[m.jnt_dofadr[m.joint("slider").id]] = hdot[0]
+    d.qpos[stand.joint_qpos] = q[0]
+    d.qvel[stand.joint_dof] = qdot[0]
+    mujoco.mj_forward(m, d)
+
+
+class Stepper:
+    """Advance the stand one control tick at a time, for real-time use (bench sim).
+
+    Time starts at ``t = -scenario.warmup``; each ``tick()`` applies the reference of
+    the current tick, samples the stand (see the module docstring) and steps one
+    control period. References are computed in blocks, so an open-ended run costs
+    the same per tick as a fixed-length one. The spring may change between ticks.
+    """
+
+    BLOCK = 1024
+
+    def __init__(self, stand: Stand, scenario: Scenario, *, k: float = 0.0, ref: float = 0.0):
+        configure(stand, scenario, k=k, ref=ref)
+        self.stand, self.scenario = stand, scenario
+        self.n_warm = round(scenario.warmup * scenario.control_rate)
+        self.tick_index = 0  # ticks since t = -warmup
+        self._block_start = -1
+        reset(stand, scenario, self.time)
+
+    @property
+    def time(self) -> float:
+        """Time of the next tick, s (0 at the end of the warm-up)."""
+        return (self.tick_index - self.n_warm) / self.scenario.control_rate
+
+    def _refs(self, i: int) -> tuple[float, float, np.ndarray]:
+        b = i - i % self.BLOCK
+        if b != self._block_start:
+            t = (np.arange(b, b + self.BLOCK) - self.n_warm) / self.scenario.control_rate
+            h, q, ctrl, _, _ = references(self.scenario, t)
+            self._h, self._alpha, self._ctrl = h, q[:, 2], ctrl
+            self._block_start = b
+        j = i - b
+        return self._h[j], self._alpha[j], self._ctrl[j]
+
+    def advance(self, n: int) -> None:
+        """Step n ticks without sampling (warm-up)."""
+        m, d = self.stand.model, self.stand.data
+        nstep = self.scenario.steps_per_tick
+        for _ in range(n):
+            d.ctrl[:] = self._refs(self.tick_index)[2]
+            mujoco.mj_step(m, d, nstep)
+            self.tick_index += 1
+
+    def tick(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Sample the stand at the current tick, then step one control period.
+
+        Returns:
+          (len(LOG_COLUMNS),) row ordered as ``LOG_COLUMNS`` (written into ``out``
+          if given).
+        """
+        st = self.stand
+        m, d = st.model, st.data
+        h_ref, alpha_ref, ctrl = self._refs(self.tick_index)
+        d.ctrl[:] = ctrl
+        mujoco.mj_forward(m, d)  # sensors at t_i with the new reference
+        row = np.empty(len(LOG_COLUMNS)) if out is None else out
+        s, a = d.sensordata, st.sensor_adr
+        row[0] = self.time
+        row[1] = s[a["h"]]
+        row[2] = h_ref
+        row[3] = s[a["hip_roll"]]
+        row[4] = s[a["hip_pitch"]]
+        row[5] = s[a["alpha"]]
+        row[6] = alpha_ref
+        row[7] = s[a["alpha_dot"]]
+        row[8] = s[a["tau_knee"]]
+        row[9] = d.qfrc_spring[st.knee_dof]
+        mujoco.mj_step(m, d, self.scenario.steps_per_tick)
+        self.tick_index += 1
+        return row
+
+
+def run(stand: Stand, scenario: Scenario, *, k: float = 0.0, ref: float = 0.0) -> RunResult:
+    """Simulate one scenario with a knee spring (k = 0: none) and log it.
+
+    This is the plain reference loop (one ``Stepper``); ``run_batch`` is the fast path
+    and gives bit-identical logs. A diverged run has status "failed" and E = P = nan.
+    Raises ConfigError for a non-physical scenario.
+    """
+    wall = time.perf_counter()
+    stepper = Stepper(stand, scenario, k=k, ref=ref)
+    stepper.advance(stepper.n_warm)
+    n_log = round(scenario.duration * scenario.control_rate)
+    rows = np.empty((n_log, len(LOG_COLUMNS)))
+    for j in range(n_log):
+        stepper.tick(rows[j])
+    log = {name: rows[:, i] for i, name in enumerate(LOG_COLUMNS)}
+    result = _result(scenario, k, ref, log, divergence(stand.data, log))
+    result.wall_s = time.perf_counter() - wall
+    return result
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run for ``run_batch``: a stand (own compiled model), a scenario and a spring."""
+
+    stand: Stand
+    scenario: Scenario
+    k: float = 0.0
+    ref: float = 0.0
+
+
+def run_batch(jobs: list[Job], *, nthread: int = 0) -> list[RunResult]:
+    """Simulate several runs at once with ``mujoco.rollout`` (the fast path).
+
+    The references are open-loop, so each run's control sequence (held at the control
+    rate) is built up front and the whole run executes in C, in parallel over
+    ``nthread`` threads (0: the calling thread). Sensor values that rollout records
+    at physics step ``j`` are computed at the start of that step, with its control:
+    sample ``i`` is step ``i*steps_per_tick`` of the logged part, the same instant as
+    in ``run``. Runs shorter than the longest one in the batch are padded with their
+    last control; the padding is discarded. Each job needs its own Stand (rollout
+    takes one model per run); distinct stands may share nothing but the model file.
+
+    Returns:
+      One RunResult per job, in order, bit-identical to ``run`` on the same job.
+    """
+    from mujoco import rollout
+
+    if not jobs:
+        return []
+    wall = time.perf_counter()
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    plans = []
+    for job in jobs:
+        sc = job.scenario
+        configure(job.stand, sc, k=job.k, ref=job.ref)
+        rate = sc.control_rate
+        n_warm = round(sc.warmup * rate)
+        n_log = round(sc.duration * rate)
+        t = (np.arange(n_warm + n_log) - n_warm) / rate
+        h_ref, q_ref, ctrl, _, _ = references(sc, t)
+        reset(job.stand, sc, t[0])
+        state = np.empty(mujoco.mj_stateSize(job.stand.model, spec))
+        mujoco.mj_getState(job.stand.model, job.stand.data, state, spec)
+        plans.append(
+            (n_warm, n_log, h_ref, q_ref, np.repeat(ctrl, sc.steps_per_tick, axis=0), state)
+        )
+    nstep = max(p[4].shape[0] for p in plans)
+    nu = jobs[0].stand.model.nu
+    control = np.empty((len(jobs), nstep, nu))
+    for i, p in enumerate(plans):
+        c = p[4]
+        control[i, : c.shape[0]] = c
+        control[i, c.shape[0] :] = c[-1]
+    models = [job.stand.model for job in jobs]
+    datas = [mujoco.MjData(models[0]) for _ in range(max(1, nthread))]
+    with rollout.Rollout(nthread=nthread) as pool:
+        _, sens = pool.rollout(models, datas, np.stack([p[5] for p in plans]), control)
+    batch_warning = any(divergence(d, {}) for d in datas)
+    results = []
+    for i, (job, (n_warm, n_log, h_ref, q_ref, _, _)) in enumerate(zip(jobs, plans, strict=True)):
+        st, sc = job.stand, job.scenario
+        nps = sc.steps_per_tick
+        samp = sens[i, n_warm * nps : (n_warm + n_log) * nps : nps]
+        a = st.sensor_adr
+        alpha = samp[:, a["alpha"]]
+        log = {
+            "t": (np.arange(n_log)) / sc.control_rate,
+            "h": samp[:, a["h"]],
+            "h_ref": h_ref[n_warm:],
+            "hip_roll": samp[:, a["hip_roll"]],
+            "hip_pitch": samp[:, a["hip_pitch"]],
+            "alpha": alpha,
+            "alpha_ref": q_ref[n_warm:, 2],
+            "alpha_dot": samp[:, a["alpha_dot"]],
+            "tau_motor": samp[:, a["tau_knee"]],
+            # MuJoCo's qfrc_spring, with its own arithmetic: -k*(qpos - qpos_spring)
+            "tau_spring": -st.model.jnt_stiffness[st.knee_joint]
+            * (alpha - st.model.qpos_spring[st.knee_qpos]),
+        }
+        if batch_warning:  # rollout cannot say which run warned: rerun this one alone
+            results.append(run(st, sc, k=job.k, ref=job.ref))
+            continue
+        results.append(_result(sc, job.k, job.ref, log, divergence(None, log)))
+    share = (time.perf_counter() - wall) / len(jobs)
+    for r in results:
+        r.wall_s = r.wall_s or share
+    return results
+
+
+def _result(
+    scenario: Scenario, k: float, ref: float, log: dict[str, np.ndarray], reason: str
+) -> RunResult:
+    rate = scenario.control_rate
+    n_cycles = scenario.n_cycles
+    window = (0, round(n_cycles * scenario.T * rate))
+    result = RunResult(scenario, k, ref, log, window, n_cycles, float("nan"), float("nan"))
+    if reason:
+        result.status, result.reason = "failed", reason
+    else:
+        tau = result.windowed("tau_motor")
+        result.E = joule_energy(tau, dt=1 / rate, K=scenario.K)
+        result.P = mean_power(result.E, n_samples=tau.size, dt=1 / rate)
+    return result
+
+
+def divergence(data: mujoco.MjData | None, log: dict[str, np.ndarray]) -> str:
+    """Why a run diverged ("" if it did not): a MuJoCo warning or a non-finite log."""
+    for i, w in enumerate(data.warning if data is not None else ()):
+        if w.number > 0:
+            name = mujoco.mjtWarning(i).name
+            return f"MuJoCo warning {name} ({w.number}x, last info {w.lastinfo})"
+    for name, col in log.items():
+        if not np.all(np.isfinite(col)):
+            return f"non-finite {name} at t = {log['t'][~np.isfinite(col)][0]:.2f} s"
+    return ""
+
+
+def require_ok(result: RunResult) -> RunResult:
+    """Raise SimulationError for a failed run."""
+    if result.status != "ok":
+        raise SimulationError(f"simulation failed: {result.reason}")
+    return result

@@ -1,0 +1,113 @@
+"""The stand's compiled MuJoCo model and the parameters that change at run time.
+
+``Stand`` owns one compiled ``MjModel`` and one ``MjData``. Everything that a sweep
+varies is changed in place between runs, never by recompiling:
+
+- upper-body mass: ``model.body_mass`` followed by ``mujoco.mj_setConst`` (without it,
+  derived quantities such as ``body_subtreemass`` go stale);
+- the knee's parallel spring: ``model.jnt_stiffness`` (N*m/rad) and
+  ``model.qpos_spring`` (rad, knee angle convention), so MuJoCo applies
+  ``qfrc_spring = -k*(alpha - alpha0)`` at every physics step;
+- timestep (s) and integrator.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from adaptive_spring.constants import JOINTS
+from adaptive_spring.errors import ConfigError
+
+MODEL_FILE = "leg_stand.xml"
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+
+
+def model_path() -> Path:
+    """Path of the built-in stand model, from the installed package or the source tree."""
+    return Path(str(resources.files("adaptive_spring.models").joinpath(MODEL_FILE)))
+
+
+def model_hash(path: Path | None = None) -> str:
+    """SHA-256 of the model file's bytes."""
+    return hashlib.sha256(Path(path or model_path()).read_bytes()).hexdigest()
+
+
+class Stand:
+    """One compiled stand model with its data, and the run-time parameter setters.
+
+    Attributes:
+      model, data: the MuJoCo model and data.
+      knee_qpos, knee_dof, slider_qpos: addresses of the knee and slider in qpos/qvel.
+      actuators: (3,) actuator ids ordered as ``constants.JOINTS``.
+    """
+
+    def __init__(self, *, path: Path | str | None = None, xml: str | None = None) -> None:
+        if xml is not None:
+            self.model = mujoco.MjModel.from_xml_string(xml)
+        else:
+            self.model = mujoco.MjModel.from_xml_path(str(path or model_path()))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.base_body = m.body("base").id
+        self.knee_joint = m.joint("knee").id
+        self.knee_qpos = int(m.jnt_qposadr[self.knee_joint])
+        self.knee_dof = int(m.jnt_dofadr[self.knee_joint])
+        self.slider_qpos = int(m.jnt_qposadr[m.joint("slider").id])
+        self.joint_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in JOINTS])
+        self.joint_dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in JOINTS])
+        self.actuators = np.array([m.actuator(j).id for j in JOINTS])
+        self.sensor_adr = {m.sensor(i).name: int(m.sensor_adr[i]) for i in range(m.nsensor)}
+
+    # -- run-time parameters -------------------------------------------------------
+    @property
+    def mass(self) -> float:
+        """Upper-body mass m, kg."""
+        return float(self.model.body_mass[self.base_body])
+
+    def set_mass(self, mass: float) -> None:
+        """Set the upper-body mass (kg) and recompute the derived constants."""
+        if not mass > 0:
+            raise ConfigError(f"m must be > 0 kg, got {mass}")
+        self.model.body_mass[self.base_body] = mass
+        mujoco.mj_setConst(self.model, self.data)
+
+    @property
+    def spring(self) -> tuple[float, float]:
+        """(k in N*m/rad, alpha0 in rad) of the knee's parallel spring."""
+        return (
+            float(self.model.jnt_stiffness[self.knee_joint]),
+            float(self.model.qpos_spring[self.knee_qpos]),
+        )
+
+    def set_spring(self, *, k: float, ref: float) -> None:
+        """Install a knee spring with torque ``-k*(alpha - ref)``; k = 0 removes it."""
+        if not k >= 0:
+            raise ConfigError(f"spring stiffness k must be >= 0 N*m/rad, got {k}")
+        self.model.jnt_stiffness[self.knee_joint] = k
+        self.model.qpos_spring[self.knee_qpos] = ref
+
+    def set_timestep(self, timestep: float) -> None:
+        if not timestep > 0:
+            raise ConfigError(f"timestep must be > 0 s, got {timestep}")
+        self.model.opt.timestep = timestep
+
+    def set_integrator(self, name: str) -> None:
+        try:
+            self.model.opt.integrator = INTEGRATORS[name]
+        except KeyError:
+            raise ConfigError(
+                f"integrator must be one of {sorted(INTEGRATORS)}, got {name!r}"
+            ) from None
+
+    def sensor(self, name: str) -> float:
+        return float(self.data.sensordata[self.sensor_adr[name]])

@@ -1,0 +1,1 @@
+"""The stand model files, shipped as package data (see models/README.md)."""
