@@ -369,8 +369,11 @@ def run_batch(jobs: list[Job], *, nthread: int = 0) -> list[RunResult]:
     models = [job.stand.model for job in jobs]
     datas = [mujoco.MjData(models[0]) for _ in range(max(1, nthread))]
     with rollout.Rollout(nthread=nthread) as pool:
-        _, sens = pool.rollout(models, datas, np.stack([p[5] for p in plans]), control)
-    batch_warning = any(divergence(d, {}) for d in datas)
+        state, sens = pool.rollout(models, datas, np.stack([p[5] for p in plans]), control)
+    # rollout keeps no warnings, but MuJoCo's reaction to an unstable step (mjWARN_BADQACC)
+    # is mj_resetData, which sends the time (state[..., 0]) back to 0: detect that.
+    steps = np.diff(state[:, :, 0], axis=1)
+    reset_run = ~np.all(steps > 0, axis=1) | ~np.all(np.isfinite(state), axis=(1, 2))
     results = []
     for i, (job, (n_warm, n_log, h_ref, q_ref, _, _)) in enumerate(zip(jobs, plans, strict=True)):
         st, sc = job.stand, job.scenario
@@ -392,7 +395,7 @@ def run_batch(jobs: list[Job], *, nthread: int = 0) -> list[RunResult]:
             "tau_spring": -st.model.jnt_stiffness[st.knee_joint]
             * (alpha - st.model.qpos_spring[st.knee_qpos]),
         }
-        if batch_warning:  # rollout cannot say which run warned: rerun this one alone
+        if reset_run[i]:  # rerun alone with the plain loop, which reports MuJoCo's warning
             results.append(run(st, sc, k=job.k, ref=job.ref))
             continue
         results.append(_result(sc, job.k, job.ref, log, divergence(None, log)))

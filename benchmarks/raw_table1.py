@@ -2,7 +2,7 @@
 
 What a user would write by hand: load the model once, and for each of the six
 scenarios run the baseline and the spring re-run (springs taken from
-results/table1/table.csv, or k = 7 N*m/rad if absent), with the references held at
+results/table1/reference.csv, or k = 7 N*m/rad if absent), with the references held at
 100 Hz and the PD in MuJoCo's position actuators, recording the sensors at each
 tick. No fitting, files or plots. Same warm-up and logged duration as the sweep.
 """
@@ -22,7 +22,7 @@ L, OFF, BEND, KP, KV = 0.28, 0.105, 2.73, 300.0, 1.0
 
 
 def springs() -> list[tuple[float, float]]:
-    path = ROOT / "results" / "table1" / "table.csv"
+    path = ROOT / "results" / "table1" / "reference.csv"
     if path.exists():
         with open(path) as f:
             return [(float(r["k"]), float(r["alpha0"])) for r in csv.DictReader(f)]

@@ -170,3 +170,10 @@ def test_divergence_is_reported_not_raised():
     assert r.status == "failed"
     assert "BADQACC" in r.reason
     assert np.isnan(r.E)
+
+
+def test_batch_detects_divergence_and_attributes_it():
+    scen = [Scenario(duration=2.0), Scenario(m=1e6, duration=2.0), Scenario(T=0.94, duration=2.0)]
+    res = run_batch([Job(Stand(), s) for s in scen], nthread=2)
+    assert [r.status for r in res] == ["ok", "failed", "ok"]
+    assert "BADQACC" in res[1].reason

@@ -1,0 +1,29 @@
+# make demo: set up a venv and run the Table 1 sweep on the built-in model.
+# make test: set up a venv and run the test suite.
+VENV ?= .venv
+PYTHON ?= python3
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.aspring-installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/aspring sweep configs/table1.yaml
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check adaptive_spring tests benchmarks models
+
+bench: $(STAMP)
+	$(PY) benchmarks/table1.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info
