@@ -46,6 +46,7 @@ def sweep(
 ) -> None:
     """Run every scenario: baseline, closed-form fit, spring re-run, refinement, table."""
     from adaptive_spring.config import load_config
+    from adaptive_spring.plots import PlotWorker
     from adaptive_spring.report import check as check_table
     from adaptive_spring.report import drift_table, read_table, table_md, write_results
     from adaptive_spring.sweep import run_sweep
@@ -58,8 +59,16 @@ def sweep(
     cfg = load_config(config)
     reference = read_table(check) if check is not None else None
     out_dir = out or Path("results") / cfg.name
-    outcomes = run_sweep(cfg, progress=None if quiet else _err, nthread=threads)
-    written = write_results(cfg, outcomes, out_dir, wall_s=time.perf_counter() - t0, plots=plots)
+    # The plot worker forks now, so matplotlib loads while the simulations run.
+    plotter = PlotWorker.start() if plots else None
+    try:
+        outcomes = run_sweep(cfg, progress=None if quiet else _err, nthread=threads)
+        written = write_results(
+            cfg, outcomes, out_dir, wall_s=time.perf_counter() - t0, plotter=plotter
+        )
+    finally:
+        if plotter is not None:
+            plotter.close()
     rows = [o.row for o in outcomes]
     typer.echo(table_md(rows), nl=False)
     if not quiet:

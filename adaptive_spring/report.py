@@ -18,7 +18,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
 import platform
 import subprocess
 import sys
@@ -29,8 +28,9 @@ import numpy as np
 from adaptive_spring.config import SweepConfig
 from adaptive_spring.errors import AspringError
 from adaptive_spring.experiment import LOG_COLUMNS, RunResult, conventions
-from adaptive_spring.io import atomic_write, atomic_write_with
+from adaptive_spring.io import atomic_write
 from adaptive_spring.model import model_hash, model_path
+from adaptive_spring.plots import PlotWorker
 from adaptive_spring.sweep import TABLE_COLUMNS, ScenarioOutcome
 
 CHECK_COLUMNS = ("ratio", "k", "alpha0")
@@ -166,9 +166,10 @@ def metadata(cfg: SweepConfig, outcomes: list[ScenarioOutcome], *, wall_s: float
 
 def write_results(
     cfg: SweepConfig, outcomes: list[ScenarioOutcome], out_dir: Path, *, wall_s: float,
-    plots: bool = True,
+    plotter: PlotWorker | None = None,
 ) -> list[Path]:  # fmt: skip
-    """Write every result file; returns their paths."""
+    """Write every result file; returns their paths. ``plotter`` (a started
+    ``plots.PlotWorker``) draws the PNGs while this process writes the rest."""
     out_dir = Path(out_dir)
     rows = [o.row for o in outcomes]
     written = []
@@ -180,26 +181,8 @@ def write_results(
                 path = logs / f"{o.label}_{kind}.csv"
                 write_run(run, path)
                 written.append(path)
-    children = []
-    if plots:
-        from adaptive_spring import plots as P
-
-        P.preload()  # once, before forking, so each child starts with matplotlib loaded
-        figures = [
-            ("fig_torque_angle.png", P.torque_angle),
-            ("fig_torque_cycle.png", P.torque_cycle),
-            ("fig_energy.png", P.energy_bars),
-        ]
-        # Render in forked children while this process writes the CSVs: the sweep's
-        # wall time is then set by the slowest figure, not their sum.
-        for name, fn in figures:
-            path = out_dir / name
-            written.append(path)
-            pid = _fork_or_run(
-                lambda fn=fn, path=path: atomic_write_with(path, lambda tmp: fn(outcomes, tmp))
-            )
-            if pid:
-                children.append((pid, name))
+    if plotter is not None:
+        plotter.submit(outcomes, out_dir)
     caption = (
         f"aspring sweep {cfg.name}: Joule energy (K = {outcomes[0].baseline.scenario.K}) over "
         "whole cycles of a 10 s log at 100 Hz, MuJoCo twin."
@@ -210,42 +193,14 @@ def write_results(
         ("metadata.json", json.dumps(metadata(cfg, outcomes, wall_s=wall_s), indent=2) + "\n"),
         ("table.csv", table_csv(rows)),  # last: its presence means the sweep completed
     ):
-        if name == "table.csv":
-            _wait(children)
+        if name == "table.csv" and plotter is not None:
+            try:
+                written += plotter.wait()
+            except RuntimeError as e:
+                raise AspringError(str(e)) from None
         atomic_write(out_dir / name, text)
         written.append(out_dir / name)
     return written
-
-
-def _fork_or_run(job) -> int:
-    """Run ``job`` in a forked child and return its pid, or run it here (pid 0) where
-    fork is unavailable."""
-    if not hasattr(os, "fork"):
-        job()
-        return 0
-    sys.stdout.flush()
-    sys.stderr.flush()
-    pid = os.fork()
-    if pid == 0:  # child: never return into the caller
-        code = 0
-        try:
-            job()
-        except BaseException as e:  # noqa: BLE001 - report, then leave without unwinding
-            print(f"error: plot failed: {e}", file=sys.stderr)
-            code = 1
-        finally:
-            os._exit(code)
-    return pid
-
-
-def _wait(children: list[tuple[int, str]]) -> None:
-    bad = []
-    for pid, name in children:
-        _, status = os.waitpid(pid, 0)
-        if os.waitstatus_to_exitcode(status) != 0:
-            bad.append(name)
-    if bad:
-        raise AspringError(f"could not write plot(s): {', '.join(bad)}")
 
 
 # -- regression check -----------------------------------------------------------------

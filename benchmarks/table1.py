@@ -47,7 +47,8 @@ def main() -> None:
           f"(min {min(ts):.3f})")  # fmt: skip
     print(f"raw MuJoCo stepping of the 12 runs:                         median {mr:.3f} s "
           f"(min {min(tr):.3f})")  # fmt: skip
-    print(f"ratio sweep/raw: {ms / mr:.2f} (medians of {args.repeat}), {min(ts) / min(tr):.2f} (minima)")
+    print(f"ratio sweep/raw: {ms / mr:.2f} (medians of {args.repeat}), "
+          f"{min(ts) / min(tr):.2f} (minima)")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -13,7 +12,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT, aspring
 
 TABLE_COLUMNS = "m,T,A,h0,E0,Ea,k,alpha0,ratio,P0,Pa,ratio_pred,n_cycles,status".split(",")
@@ -211,9 +209,10 @@ def test_atomic_write_keeps_old_file_when_the_writer_fails(tmp_path):
 
 
 def test_python_dash_m_and_console_script_agree():
-    if shutil.which("aspring") is None:
-        pytest.skip("console script not on PATH (package not installed)")
-    a = subprocess.run(["aspring", "--help"], capture_output=True, text=True, timeout=60)
+    script = Path(sys.executable).parent / "aspring"  # installed beside this interpreter
+    assert script.exists(), "the aspring console script is not installed"
+    a = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=60)
     b = aspring("--help")
     assert a.returncode == b.returncode == 0
-    assert "sweep" in a.stdout and "simulate" in b.stdout
+    assert a.stdout == b.stdout
+    assert "sweep" in a.stdout and "simulate" in a.stdout and "fit" in a.stdout
