@@ -7,6 +7,7 @@ message, no traceback); 3 some sweep rows failed; 130 interrupted.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -15,7 +16,11 @@ from typing import Annotated
 import typer
 from typer.exceptions import TyperException
 
-from adaptive_spring.errors import AspringError
+# aspring never renders with MuJoCo: skip its OpenGL probe (glfw starts a subprocess).
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+from adaptive_spring.errors import AspringError  # noqa: E402
+from adaptive_spring.plotworker import PlotWorker  # noqa: E402
 
 app = typer.Typer(
     name="aspring",
@@ -45,8 +50,25 @@ def sweep(
     quiet: Annotated[bool, typer.Option(help="no progress lines")] = False,
 ) -> None:
     """Run every scenario: baseline, closed-form fit, spring re-run, refinement, table."""
+    # Fork the plot worker first, so matplotlib loads beside MuJoCo and the simulations.
+    plotter = PlotWorker.start() if plots else None
+    try:
+        _sweep(config, out, check, rtol, threads, quiet, plotter)
+    finally:
+        if plotter is not None:
+            plotter.close()
+
+
+def _sweep(
+    config: Path,
+    out: Path | None,
+    check: Path | None,
+    rtol: float,
+    threads: int | None,
+    quiet: bool,
+    plotter: PlotWorker | None,
+) -> None:
     from adaptive_spring.config import load_config
-    from adaptive_spring.plots import PlotWorker
     from adaptive_spring.report import check as check_table
     from adaptive_spring.report import drift_table, read_table, table_md, write_results
     from adaptive_spring.sweep import run_sweep
@@ -59,16 +81,10 @@ def sweep(
     cfg = load_config(config)
     reference = read_table(check) if check is not None else None
     out_dir = out or Path("results") / cfg.name
-    # The plot worker forks now, so matplotlib loads while the simulations run.
-    plotter = PlotWorker.start() if plots else None
-    try:
-        outcomes = run_sweep(cfg, progress=None if quiet else _err, nthread=threads)
-        written = write_results(
-            cfg, outcomes, out_dir, wall_s=time.perf_counter() - t0, plotter=plotter
-        )
-    finally:
-        if plotter is not None:
-            plotter.close()
+    outcomes = run_sweep(cfg, progress=None if quiet else _err, nthread=threads)
+    written = write_results(
+        cfg, outcomes, out_dir, wall_s=time.perf_counter() - t0, plotter=plotter
+    )
     rows = [o.row for o in outcomes]
     typer.echo(table_md(rows), nl=False)
     if not quiet:

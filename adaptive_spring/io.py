@@ -11,6 +11,15 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def _publish(tmp: str, path: Path) -> None:
+    # mkstemp creates 0600 files; results are ordinary files (0666 less the umask)
+    os.chmod(tmp, 0o666 & ~_UMASK)
+    os.replace(tmp, path)
+
 
 def atomic_write(path: Path | str, data: str | bytes) -> None:
     """Write text or bytes to ``path`` atomically."""
@@ -26,7 +35,7 @@ def atomic_write_with(path: Path | str, writer: Callable[[str], None]) -> None:
     os.close(fd)
     try:
         writer(tmp)
-        os.replace(tmp, path)
+        _publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -41,7 +50,7 @@ def _atomic(path: Path | str, write: Callable, mode: str) -> None:
             write(f)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        _publish(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

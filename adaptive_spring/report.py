@@ -30,7 +30,7 @@ from adaptive_spring.errors import AspringError
 from adaptive_spring.experiment import LOG_COLUMNS, RunResult, conventions
 from adaptive_spring.io import atomic_write
 from adaptive_spring.model import model_hash, model_path
-from adaptive_spring.plots import PlotWorker
+from adaptive_spring.plotworker import PlotWorker
 from adaptive_spring.sweep import TABLE_COLUMNS, ScenarioOutcome
 
 CHECK_COLUMNS = ("ratio", "k", "alpha0")

@@ -12,20 +12,23 @@ Per scenario, on one compiled model whose mass and spring change at run time:
    joint needed in the re-run (motor + spring) on the re-run's angles, and re-run the
    refined spring: ``k_refined``, ``alpha0_refined``, ``Ea_refined``.
 
-Scenarios are processed in chunks; inside a chunk each phase runs as one
-``experiment.run_batch`` over all cores.
+Scenarios run in parallel threads, one per core, each scenario in turn on its own
+compiled model (``mujoco.rollout`` releases the GIL while it steps).
 """
 
 from __future__ import annotations
 
 import os
+import queue
+import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 from adaptive_spring.config import SweepConfig
 from adaptive_spring.errors import AspringError
-from adaptive_spring.experiment import Job, RunResult, run_batch
+from adaptive_spring.experiment import Job, RunResult, Scenario, run_batch
 from adaptive_spring.fit import SpringFit, fit_spring
 from adaptive_spring.model import Stand
 
@@ -35,8 +38,6 @@ TABLE_COLUMNS = (
     "Pa_refined", "ratio_refined", "ratio_pred_refined", "dk_refined_rel", "dalpha0_refined",
     "window_start", "window_end", "window_s", "warmup_s", "reason",
 )  # fmt: skip
-
-CHUNK = 6
 
 
 @dataclass
@@ -77,68 +78,76 @@ def _fit_or_fail(o: ScenarioOutcome, fitter: Callable[[], SpringFit]) -> SpringF
     return f
 
 
+def run_scenario(stand: Stand, scenario: Scenario, label: str, *, refine: bool) -> ScenarioOutcome:
+    """Baseline, fit, spring re-run and (optionally) the refinement of one scenario, all on
+    one compiled model. Failures are recorded in the outcome, never raised."""
+    (base,) = run_batch([Job(stand, scenario)])
+    o = ScenarioOutcome(label, base)
+    if base.status != "ok":
+        _fail(o, f"baseline: {base.reason}")
+    else:
+        o.fit = _fit_or_fail(
+            o,
+            lambda: fit_spring(
+                alpha=base.windowed("alpha"), tau=base.windowed("tau_motor"), dt=base.dt,
+                K=scenario.K,
+            ),
+        )  # fmt: skip
+    if o.status == "ok":
+        (o.spring,) = run_batch([Job(stand, scenario, k=o.fit.k, ref=o.fit.alpha0)])
+        if o.spring.status != "ok":
+            _fail(o, f"spring run: {o.spring.reason}")
+    if refine and o.status == "ok":
+        o.refit = _fit_or_fail(o, lambda: refit(o.spring))
+        if o.status == "ok":
+            (o.refined,) = run_batch([Job(stand, scenario, k=o.refit.k, ref=o.refit.alpha0)])
+            if o.refined.status != "ok":
+                _fail(o, f"refined run: {o.refined.reason}")
+    o.row = table_row(o)
+    return o
+
+
 def run_sweep(
     cfg: SweepConfig,
     *,
     progress: Callable[[str], None] | None = None,
     nthread: int | None = None,
 ) -> list[ScenarioOutcome]:
-    """Run every scenario of a sweep. Failed scenarios get status "failed" and a reason;
-    the sweep goes on."""
+    """Run every scenario of a sweep, ``nthread`` scenarios at a time (default: one per
+    core; MuJoCo releases the GIL while it steps). Failed scenarios get status
+    "failed" and a reason; the sweep goes on. Results are in config order."""
     say = progress or (lambda _msg: None)
-    nthread = (os.cpu_count() or 1) if nthread is None else nthread
+    nthread = max(1, (os.cpu_count() or 1) if not nthread else nthread)
     n = len(cfg.scenarios)
-    stands = [Stand() for _ in range(min(CHUNK, n))]
-    outcomes: list[ScenarioOutcome] = []
+    workers = min(nthread, n)
+    stands: queue.SimpleQueue[Stand] = queue.SimpleQueue()
+    for _ in range(workers):
+        stands.put(Stand())
+    done = 0
+    lock = threading.Lock()
     t0 = time.perf_counter()
-    for c0 in range(0, n, CHUNK):
-        idx = list(range(c0, min(n, c0 + CHUNK)))
-        scen = [cfg.scenarios[i] for i in idx]
-        tag = f"[{idx[0] + 1}-{idx[-1] + 1}/{n}]"
-        say(f"{tag} baseline runs ({len(idx)})")
-        base = run_batch([Job(stands[j], s) for j, s in enumerate(scen)], nthread=nthread)
-        chunk = [ScenarioOutcome(cfg.labels[i], b) for i, b in zip(idx, base, strict=True)]
-        for o in chunk:
-            if o.baseline.status != "ok":
-                _fail(o, f"baseline: {o.baseline.reason}")
-                continue
-            b = o.baseline
-            o.fit = _fit_or_fail(
-                o,
-                lambda b=b: fit_spring(
-                    alpha=b.windowed("alpha"), tau=b.windowed("tau_motor"), dt=b.dt, K=b.scenario.K
-                ),
-            )
-        say(f"{tag} spring re-runs")
-        _rerun(chunk, stands, "fit", "spring", nthread)
-        if cfg.refine:
-            for o in chunk:
-                if o.status == "ok":
-                    o.refit = _fit_or_fail(o, lambda o=o: refit(o.spring))
-            say(f"{tag} refined-spring re-runs")
-            _rerun(chunk, stands, "refit", "refined", nthread)
-        for o in chunk:
-            o.row = table_row(o)
+
+    def work(i: int) -> ScenarioOutcome:
+        nonlocal done
+        stand = stands.get()
+        try:
+            o = run_scenario(stand, cfg.scenarios[i], cfg.labels[i], refine=cfg.refine)
+        finally:
+            stands.put(stand)
+        with lock:
+            done += 1
             r = o.row
             say(
-                f"{tag} {o.label}: k={r['k']:.3f} alpha0={r['alpha0']:.3f} "
-                f"ratio={100 * r['ratio']:.3f}% ({o.status})"
+                f"[{done}/{n}] {o.label}: k={r['k']:.3f} alpha0={r['alpha0']:.3f} "
+                f"ratio={100 * r['ratio']:.3f}% ({o.status}) {time.perf_counter() - t0:.1f} s"
             )
-        outcomes += chunk
+        return o
+
+    say(f"sweep {cfg.name}: {n} scenarios on {workers} thread(s)")
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        outcomes = list(pool.map(work, range(n)))
     say(f"done: {n} scenarios in {time.perf_counter() - t0:.2f} s")
     return outcomes
-
-
-def _rerun(chunk: list[ScenarioOutcome], stands: list[Stand], src: str, dst: str, nthread: int):
-    live = [(j, o) for j, o in enumerate(chunk) if o.status == "ok"]
-    jobs = [
-        Job(stands[j], o.baseline.scenario, k=getattr(o, src).k, ref=getattr(o, src).alpha0)
-        for j, o in live
-    ]
-    for (_, o), r in zip(live, run_batch(jobs, nthread=nthread), strict=True):
-        setattr(o, dst, r)
-        if r.status != "ok":
-            _fail(o, f"{dst} run: {r.reason}")
 
 
 def table_row(o: ScenarioOutcome) -> dict:

@@ -13,6 +13,7 @@ log CSVs, the tables, metadata and three PNG plots. The two are interleaved N ti
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -23,9 +24,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+# The CLI sets MUJOCO_GL=disable (no OpenGL probe at import); give the raw side the same.
+ENV = {**os.environ, "MUJOCO_GL": "disable"}
+
+
 def timed(cmd: list[str]) -> float:
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, cwd=ROOT, env=ENV, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)  # fmt: skip
     return time.perf_counter() - t
 
 

@@ -39,7 +39,7 @@ def test_sweep_writes_every_output(sweep_dir):
             assert json.loads(log.with_suffix(".json").read_text())["conventions"]
     # the table is printed, in the same form as table.md
     assert p.stdout == (out / "table.md").read_text()
-    assert "[1-6/6] baseline runs" in p.stderr  # progress
+    assert "sweep table1: 6 scenarios" in p.stderr and "[6/6]" in p.stderr  # progress
 
 
 def test_table_csv_columns_and_png_files(sweep_dir):
@@ -181,7 +181,7 @@ def test_interrupted_sweep_keeps_the_previous_table(tmp_path):
     )  # fmt: skip
     deadline = time.monotonic() + 60
     line = ""
-    while "baseline runs" not in line and time.monotonic() < deadline:
+    while "scenarios on" not in line and time.monotonic() < deadline:
         line = proc.stderr.readline()
     time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
