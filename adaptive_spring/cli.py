@@ -139,13 +139,11 @@ def simulate(
 
 
 def _register_plugins() -> None:
-    import importlib
+    from adaptive_spring import fit_cli
+    from adaptive_spring.bench import cli as bench_cli
 
-    for name in ("adaptive_spring.fit_cli", "adaptive_spring.bench.cli"):
-        try:  # TODO(lead): make strict once both exist
-            importlib.import_module(name).register(app)
-        except ModuleNotFoundError:
-            pass
+    fit_cli.register(app)
+    bench_cli.register(app)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,256 @@
+"""The simulated stand: the MuJoCo twin in real time (or ``speed`` times faster),
+speaking the bench protocol (``protocol.py``, ``docs/bench-protocol.md``).
+
+Semantics:
+
+- Time: the stand's clock is the twin's time, 0 at the end of the warm-up (which runs
+  before the link opens); ``time_usec = round(t * 1e6)``. With ``speed`` X the clock
+  runs X times wall time. Ticks are 10 ms of stand time (100 Hz); a tick that falls
+  more than 0.25 s behind wall time is not caught up (``overruns`` counts it).
+- Telemetry: one DEBUG_FLOAT_ARRAY per tick at TEL_RATE = 100 Hz, or every
+  ``100/TEL_RATE`` ticks on average for a lower rate. Each frame is the sample of
+  that tick: the spring equilibrium in effect, and the twin's knee angle, velocity
+  and motor torque, the servo angle ``SERVO_RATIO * spring_ref`` and slider height.
+- Spring: the twin's knee spring is ``-SPR_K*(alpha - spring_ref)``. A new SPR_REF is
+  a target: spring_ref moves towards it by at most ``SPR_RATE_MAX * 0.01`` rad per
+  tick. PARAM_VALUE for SPR_REF reports the target, telemetry the current value.
+- Limits are enforced here, whatever the host checked: an unknown, read-only,
+  out-of-range (float32 compare) or non-finite set, or (signing on) an unsigned or
+  badly signed PARAM_SET, is answered with PARAM_ERROR plus a PARAM_VALUE carrying
+  the unchanged value.
+- COMMAND_LONG MAV_CMD_DO_SET_ACTUATOR: param1 in [-1, 1] maps linearly onto
+  [SPR_REF_MIN, SPR_REF_MAX] as a new SPR_REF target; answered with COMMAND_ACK.
+- The stand logs one line per event on stderr (``sim: ...``), e.g. every PARAM_SET
+  received and its outcome, so a test can tell what reached the stand.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from adaptive_spring.bench import protocol as P
+from adaptive_spring.bench.link import Link
+from adaptive_spring.bench.protocol import mavlink
+from adaptive_spring.errors import ConfigError
+
+if TYPE_CHECKING:
+    from adaptive_spring.experiment import Scenario
+
+
+def say(text: str) -> None:
+    print(f"sim: {text}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class SimStats:
+    ticks: int = 0
+    telemetry: int = 0
+    overruns: int = 0
+    param_sets: int = 0
+    refused: int = 0
+
+
+class SimStand:
+    """The simulated stand on one link. ``run()`` until ``stop()`` or ``seconds``."""
+
+    def __init__(
+        self,
+        *,
+        listen: str,
+        scenario: Scenario,
+        speed: float = 1.0,
+        spring_k: float = 0.0,
+        k_writable: bool = False,
+        spring_ref: float | None = None,
+        key: bytes | None = None,
+        tlog: str | None = None,
+    ) -> None:
+        from adaptive_spring.experiment import Stepper
+        from adaptive_spring.model import Stand
+
+        if not (speed > 0 and math.isfinite(speed)):
+            raise ConfigError(f"--speed must be a finite number > 0, got {speed}")
+        self.specs = {p.name: p for p in P.PARAMS}
+        self.read_only = {p.name for p in P.PARAMS if p.read_only}
+        if k_writable:
+            self.read_only.discard("SPR_K")
+        self.params = {p.name: P.f32(p.default) for p in P.PARAMS}
+        self.params["SPR_K"] = P.f32(spring_k)
+        if spring_ref is not None:
+            self.params["SPR_REF"] = P.f32(spring_ref)
+        k_spec = P.PARAM_BY_NAME["SPR_K"]
+        if not P.in_range(spring_k, k_spec.lo, k_spec.hi):
+            raise ConfigError(f"--spring-k must be in [{k_spec.lo:g}, {k_spec.hi:g}] "
+                              f"N*m/rad, got {spring_k}")
+        lo, hi = self.params["SPR_REF_MIN"], self.params["SPR_REF_MAX"]
+        if not P.in_range(self.params["SPR_REF"], lo, hi):
+            raise ConfigError(f"--spring-ref must be in [{lo:.6g}, {hi:.6g}] rad, "
+                              f"got {spring_ref}")
+        self.ref = self.params["SPR_REF"]  # equilibrium in effect now
+        self.speed = speed
+        self.stepper = Stepper(Stand(), scenario, k=self.params["SPR_K"], ref=self.ref)
+        self.stepper.advance(self.stepper.n_warm)
+        self.dt = 1.0 / scenario.control_rate
+        self.link = Link(listen, role="stand", key=key, tlog=tlog, on_event=self._event)
+        self.stats = SimStats()
+        self._tel_acc = 1.0  # send the first tick
+        self._stop = False
+
+    @property
+    def url(self) -> str:
+        return self.link.url
+
+    def _event(self, kind: str, info: str) -> None:
+        say(f"host {'connected' if kind == 'up' else 'lost'}: {info}")
+
+    def stop(self) -> None:
+        self._stop = True
+
+    # -- simulation ------------------------------------------------------------------
+    def _tick(self) -> None:
+        target, rate = self.params["SPR_REF"], self.params["SPR_RATE_MAX"]
+        step = rate * self.dt
+        self.ref = target if abs(target - self.ref) <= step else self.ref + math.copysign(
+            step, target - self.ref)
+        self.stepper.stand.set_spring(k=self.params["SPR_K"], ref=self.ref)
+        row = self.stepper.tick()
+        self.stats.ticks += 1
+        self._tel_acc += self.params["TEL_RATE"] * self.dt
+        if self._tel_acc >= 1.0 - 1e-9:
+            self._tel_acc -= 1.0
+            vals = [row[5], row[7], row[8], P.SERVO_RATIO * self.ref, self.ref, row[1]]
+            self.link.send(P.telemetry_message(time_usec=max(0, round(row[0] * 1e6)),
+                                               values=vals))
+            self.stats.telemetry += 1
+
+    def run(self, *, seconds: float = 0.0) -> SimStats:
+        say(f"listening on {self.url} (speed {self.speed:g}x, SPR_K {self.params['SPR_K']:g}"
+            f"{' writable' if 'SPR_K' not in self.read_only else ' read-only'}, "
+            f"signing {'on' if self.link.sig else 'off'})")
+        period = self.dt / self.speed
+        start = t0 = time.monotonic()
+        n = 0
+        try:
+            while not self._stop:
+                now = time.monotonic()
+                if seconds and now - start >= seconds:
+                    break
+                due = t0 + n * period
+                if now >= due:
+                    if now - due > 0.25:  # suspended or starved: skip, don't race
+                        self.stats.overruns += 1
+                        t0 = now - n * period
+                    self._tick()
+                    n += 1
+                    continue
+                for m in self.link.poll(due - now):
+                    try:
+                        self._handle(m)
+                    except (ValueError, TypeError, IndexError, KeyError) as e:
+                        # a malformed request must not stop the stand
+                        say(f"ignored {m.get_type()}: {type(e).__name__}: {e}")
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: a clean stop
+            pass
+        finally:
+            self.link.close()
+        say(f"stopped after {self.stats.ticks} ticks, {self.stats.telemetry} telemetry frames, "
+            f"{self.stats.param_sets} PARAM_SET ({self.stats.refused} refused), "
+            f"{self.link.parser_stats.bad_frames} bad frames received, "
+            f"{self.stats.overruns} overruns")
+        return self.stats
+
+    # -- parameters ---------------------------------------------------------------------
+    def _value_msg(self, name: str) -> mavlink.MAVLink_param_value_message:
+        return mavlink.MAVLink_param_value_message(
+            P.param_id(name), self.params[name], mavlink.MAV_PARAM_TYPE_REAL32,
+            len(P.PARAMS), P.PARAM_INDEX[name])
+
+    def _send_value(self, name: str) -> None:
+        self.link.send(self._value_msg(name))
+
+    def _error(self, m, name: str, index: int, code: int) -> None:
+        """PARAM_ERROR to the sender of ``m``, then the unchanged value."""
+        self.link.send(mavlink.MAVLink_param_error_message(
+            m.get_srcSystem(), m.get_srcComponent(), P.param_id(name), index, code))
+        if name in self.params:
+            self._send_value(name)  # the unchanged value
+
+    def _for_us(self, m) -> bool:
+        return m.target_system in (0, P.STAND_SYSID) and m.target_component in (
+            0, P.STAND_COMPID)
+
+    def _handle(self, m) -> None:
+        t = m.get_type()
+        if t == "PARAM_REQUEST_LIST" and m.aspring_ok and self._for_us(m):
+            for p in P.PARAMS:
+                self._send_value(p.name)
+        elif t == "PARAM_REQUEST_READ" and m.aspring_ok and self._for_us(m):
+            name = m.param_id
+            if m.param_index >= 0 and not name:
+                name = P.PARAMS[m.param_index].name if m.param_index < len(P.PARAMS) else ""
+            if name in self.params:
+                self._send_value(name)
+            else:
+                self._error(m, name, m.param_index, mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST)
+        elif t == "PARAM_SET" and self._for_us(m):
+            self._param_set(m)
+        elif t == "COMMAND_LONG" and self._for_us(m):
+            self._command(m)
+
+    def _param_set(self, m) -> None:
+        name, value = m.param_id, float(m.param_value)
+        self.stats.param_sets += 1
+        idx = P.PARAM_INDEX.get(name, -1)
+        code = None
+        if not m.aspring_ok:
+            code = mavlink.MAV_PARAM_ERROR_PERMISSION_DENIED
+        elif name not in self.params:
+            code = mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST
+        elif name in self.read_only:
+            code = mavlink.MAV_PARAM_ERROR_READ_ONLY
+        else:
+            lo, hi = self._limits(name)
+            if not P.in_range(value, lo, hi):
+                code = mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+        if code is not None:
+            self.stats.refused += 1
+            say(f"PARAM_SET {name}={value:.9g} refused: {P.PARAM_ERROR_TEXT[code]} "
+                f"(auth {m.aspring_auth})")
+            self._error(m, name, idx, code)
+            return
+        self.params[name] = P.f32(value)
+        say(f"PARAM_SET {name}={value:.9g} accepted (auth {m.aspring_auth})")
+        self._send_value(name)
+
+    def _limits(self, name: str) -> tuple[float, float]:
+        if name == "SPR_REF":
+            return self.params["SPR_REF_MIN"], self.params["SPR_REF_MAX"]
+        s = self.specs[name]
+        return s.lo, s.hi
+
+    def _command(self, m) -> None:
+        def ack(result: int) -> None:
+            self.link.send(mavlink.MAVLink_command_ack_message(
+                m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
+
+        if m.command != mavlink.MAV_CMD_DO_SET_ACTUATOR:
+            ack(mavlink.MAV_RESULT_UNSUPPORTED)
+            return
+        if not m.aspring_ok:
+            say(f"COMMAND_LONG DO_SET_ACTUATOR refused: unsigned (auth {m.aspring_auth})")
+            ack(mavlink.MAV_RESULT_DENIED)
+            return
+        x = float(m.param1)
+        if not (math.isfinite(x) and -1.0 <= x <= 1.0):
+            say(f"COMMAND_LONG DO_SET_ACTUATOR param1={x} refused: outside [-1, 1]")
+            ack(mavlink.MAV_RESULT_DENIED)
+            return
+        lo, hi = self._limits("SPR_REF")
+        self.params["SPR_REF"] = P.f32(lo + (x + 1.0) / 2.0 * (hi - lo))
+        say(f"COMMAND_LONG DO_SET_ACTUATOR param1={x:g}: SPR_REF={self.params['SPR_REF']:.9g}")
+        ack(mavlink.MAV_RESULT_ACCEPTED)
+        self._send_value("SPR_REF")
