@@ -81,7 +81,14 @@ def _sweep(
     cfg = load_config(config)
     reference = read_table(check) if check is not None else None
     out_dir = out or Path("results") / cfg.name
-    outcomes = run_sweep(cfg, progress=None if quiet else _err, nthread=threads)
+
+    def draw_early(outcomes: list) -> None:  # the torque-angle figure needs no refined runs
+        if plotter is not None:
+            plotter.submit(outcomes, out_dir, figures=("fig_torque_angle.png",))
+
+    outcomes = run_sweep(
+        cfg, progress=None if quiet else _err, nthread=threads, on_spring_runs=draw_early
+    )
     written = write_results(
         cfg, outcomes, out_dir, wall_s=time.perf_counter() - t0, plotter=plotter
     )

@@ -10,12 +10,11 @@ angles are knee angles in rad (authors' convention).
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
-from adaptive_spring.plotworker import FIGURE_FILES, PlotCase, run_and_exit
+from adaptive_spring.plotworker import FIGURE_FILES, PlotCase
 
 DPI = 80
 PNG_OPTIONS = {"compress_level": 3}  # zlib 3 vs the default 6: ~12 % faster, files 5 % larger
@@ -95,18 +94,32 @@ def torque_angle(cases: list[PlotCase], path: str) -> None:
 
 
 def torque_cycle(cases: list[PlotCase], path: str) -> None:
-    """Knee motor torque over the last whole cycle of the window, without and with
-    the spring."""
-    fig, axes = _grid(len(cases))
-    names = {"baseline": "no spring", "spring": "closed-form spring", "refined": "refined spring"}
-    for ax, c in zip(axes.flat, cases, strict=False):
+    """Knee motor torque over the last whole cycle of the window against the phase
+    t/T, every scenario in one panel: without the spring, and with the closed-form
+    (solid) and refined (dotted) springs."""
+    fig = _figure(figsize=(11.0, 4.0))
+    left, right = fig.subplots(1, 2)
+    fig.subplots_adjust(left=0.07, right=0.87, bottom=0.13, top=0.9, wspace=0.22)
+    colors = [f"C{i % 10}" for i in range(len(cases))]
+    for c, color in zip(cases, colors, strict=True):
         n = c.period_samples
-        for kind, run in c.runs.items():
-            t = run["t"][-n:] - run["t"][-n]
-            ax.plot(t, run["tau_motor"][-n:], lw=0.9, label=names[kind])
-        ax.set_title(c.title, fontsize=7)
-    _finish(fig, axes, xlabel="time in the last cycle (s)", ylabel="knee motor torque (N·m)",
-            path=path)  # fmt: skip
+        phase = np.arange(n) / n
+        if "baseline" in c.runs:
+            left.plot(phase, c.runs["baseline"]["tau_motor"][-n:], color=color, lw=0.9,
+                      label=c.label)  # fmt: skip
+        if "spring" in c.runs:
+            right.plot(phase, c.runs["spring"]["tau_motor"][-n:], color=color, lw=0.9)
+        if "refined" in c.runs:
+            right.plot(phase, c.runs["refined"]["tau_motor"][-n:], color=color, lw=0.9, ls=":")
+    left.set_title("no spring", fontsize=8)
+    right.set_title("closed-form spring (solid), refined spring (dotted)", fontsize=8)
+    for ax in (left, right):
+        ax.set_xlabel("phase t/T in the last whole cycle", fontsize=8)
+        ax.set_ylabel("knee motor torque (N·m)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    fig.legend(loc="center right", fontsize=7, frameon=False)
+    fig.savefig(path, dpi=DPI, format="png", pil_kwargs=PNG_OPTIONS)
 
 
 def energy_bars(cases: list[PlotCase], path: str) -> None:
@@ -121,10 +134,15 @@ def energy_bars(cases: list[PlotCase], path: str) -> None:
         vals = np.array([c.row.get(key, float("nan")) for c in cases], dtype=float)
         ax.bar(x + (i - 1) * w, np.where(np.isfinite(vals), vals, 0), w, label=name)
     ax.set_yscale("log")
+    from matplotlib.ticker import NullLocator
+
+    ax.yaxis.set_minor_locator(NullLocator())  # log-scale minor ticks cost half the figure
     ax.set_xticks(x, [c.label for c in cases], rotation=20, fontsize=8)
     ax.set_ylabel("knee Joule energy E (J)")
     ax.set_title("E = K·Σ τ²·Δt over whole cycles", fontsize=9)
-    ax.legend(fontsize=7)
+    top = np.nanmax([c.row.get("E0", np.nan) for c in cases] + [1.0])
+    ax.set_ylim(top=50 * top)  # room for the legend above the bars
+    ax.legend(fontsize=7, ncols=3, loc="upper center", frameon=False)
     ax.grid(alpha=0.3, axis="y")
     fig.savefig(path, dpi=DPI, format="png", pil_kwargs=PNG_OPTIONS)
 
@@ -132,33 +150,16 @@ def energy_bars(cases: list[PlotCase], path: str) -> None:
 FIGURES = tuple(zip(FIGURE_FILES, ("torque_angle", "torque_cycle", "energy_bars"), strict=True))
 
 
-def draw_all(cases: list[PlotCase], out_dir: Path, *, parallel: bool) -> list[Path]:
-    """Draw every sweep figure into ``out_dir`` (atomically). With ``parallel`` (POSIX),
-    the first figure is drawn in a forked child while this process draws the others."""
+def draw(name: str, cases: list[PlotCase], out_dir: Path) -> Path:
+    """Draw the figure ``name`` (one of ``plotworker.FIGURE_FILES``) into ``out_dir``,
+    atomically; returns its path."""
     from adaptive_spring.io import atomic_write_with
 
     preload()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    jobs = []
-    for name, fn_name in FIGURES:
-        path = out_dir / name
-        paths.append(path)
-        draw = globals()[fn_name]
-        jobs.append(
-            lambda draw=draw, path=path: atomic_write_with(path, lambda tmp: draw(cases, tmp))
-        )
-    pid = 0
-    if parallel and hasattr(os, "fork"):
-        pid = os.fork()
-        if pid == 0:
-            run_and_exit(jobs[0])
-        jobs = jobs[1:]
-    for job in jobs:
-        job()
-    if pid and os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0:
-        raise RuntimeError(f"drawing {FIGURES[0][0]} failed")
-    return paths
+    fn = globals()[dict(FIGURES)[name]]
+    path = Path(out_dir) / name
+    atomic_write_with(path, lambda tmp: fn(cases, tmp))
+    return path
 
 
 def warm_up() -> None:

@@ -81,17 +81,20 @@ def run_and_exit(job) -> None:
 class PlotWorker:
     """A forked process that imports matplotlib while the simulations run, then draws.
 
-    ``start()`` forks before the simulations (and their threads) start; ``submit()``
-    hands over the finished outcomes through a pipe (pickled); ``wait()`` returns the
-    figure paths once drawn, or raises RuntimeError. ``close()`` without ``submit()``
-    lets the worker exit without drawing. Where fork is missing, everything is drawn in
-    ``wait()`` in this process.
+    ``start()`` forks before the heavy imports and the simulation threads. Each
+    ``submit(outcomes, out_dir, figures=...)`` sends the named figures' data down a pipe
+    (length-prefixed pickles of ``PlotCase`` lists); the worker draws each figure in a
+    forked child of its own, so a figure whose data is ready early (the torque-angle
+    plot needs no refined runs) is drawn while the simulations go on. ``wait()`` closes
+    the pipe and returns the paths once everything is drawn, or raises RuntimeError.
+    ``close()`` stops a worker (bad config, Ctrl-C). Where fork is missing, ``wait()``
+    draws everything in this process.
     """
 
     def __init__(self) -> None:
         self._pid = 0
         self._wfd: int | None = None
-        self._pending: tuple | None = None
+        self._sent: list[tuple[list[PlotCase], Path, tuple[str, ...]]] = []
 
     @classmethod
     def start(cls) -> PlotWorker:
@@ -109,31 +112,51 @@ class PlotWorker:
         w._pid, w._wfd = pid, wfd
         return w
 
-    def submit(self, outcomes: list[ScenarioOutcome], out_dir: Path) -> None:
-        self._pending = (plot_cases(outcomes), Path(out_dir))
-        if self._wfd is None:
-            return
-        payload = pickle.dumps(self._pending, protocol=pickle.HIGHEST_PROTOCOL)
-        with os.fdopen(self._wfd, "wb") as f:
-            f.write(payload)
-        self._wfd = None
+    def submit(
+        self,
+        outcomes: list[ScenarioOutcome],
+        out_dir: Path,
+        *,
+        figures: tuple[str, ...] = FIGURE_FILES,
+    ) -> None:
+        """Queue ``figures`` (names from FIGURE_FILES) drawn from ``outcomes``."""
+        unknown = set(figures) - set(FIGURE_FILES)
+        if unknown:
+            raise ValueError(f"unknown figure(s) {sorted(unknown)}")
+        job = (plot_cases(outcomes), Path(out_dir), tuple(figures))
+        self._sent.append(job)
+        if self._wfd is not None:
+            payload = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
+            os.write(self._wfd, len(payload).to_bytes(8, "little"))
+            view = memoryview(payload)
+            while view:
+                view = view[os.write(self._wfd, view) :]
+
+    @property
+    def submitted(self) -> set[str]:
+        """Names of the figures submitted so far."""
+        return {name for _, _, names in self._sent for name in names}
 
     def wait(self) -> list[Path]:
-        if self._pending is None:
-            raise RuntimeError("PlotWorker.wait() before submit()")
-        cases, out_dir = self._pending
+        """Wait until every submitted figure is drawn; returns their paths."""
+        paths = [out / name for _, out, names in self._sent for name in names]
         if not self._pid:
-            from adaptive_spring.plots import draw_all
+            from adaptive_spring.plots import draw
 
-            return draw_all(cases, out_dir, parallel=False)
+            for cases, out, names in self._sent:
+                for name in names:
+                    draw(name, cases, out)
+            return paths
+        os.close(self._wfd)
+        self._wfd = None
         _, status = os.waitpid(self._pid, 0)
         self._pid = 0
         if os.waitstatus_to_exitcode(status) != 0:
             raise RuntimeError("drawing the sweep figures failed")
-        return [out_dir / name for name in FIGURE_FILES]
+        return paths
 
     def close(self) -> None:
-        """Stop a worker that was never given work (bad config, interrupted sweep)."""
+        """Stop the worker if it is still running (bad config, interrupted sweep)."""
         if self._wfd is not None:
             os.close(self._wfd)
             self._wfd = None
@@ -143,14 +166,28 @@ class PlotWorker:
             self._pid = 0
 
 
+def _read_exact(f, n: int) -> bytes:
+    data = f.read(n)
+    if len(data) != n:
+        raise EOFError("plot pipe closed mid-message")
+    return data
+
+
 def _serve(rfd: int) -> None:
     from adaptive_spring import plots
 
     plots.preload()
     plots.warm_up()
+    children = []
     with os.fdopen(rfd, "rb") as f:
-        payload = f.read()
-    if not payload:  # closed without work
-        return
-    cases, out_dir = pickle.loads(payload)
-    plots.draw_all(cases, out_dir, parallel=True)
+        while first := f.read(1):  # EOF between messages: all work has been sent
+            size = int.from_bytes(first + _read_exact(f, 7), "little")
+            cases, out_dir, names = pickle.loads(_read_exact(f, size))
+            for name in names:
+                pid = os.fork()
+                if pid == 0:
+                    run_and_exit(lambda n=name, c=cases, o=out_dir: plots.draw(n, c, o))
+                children.append(pid)
+    failed = [p for p in children if os.waitstatus_to_exitcode(os.waitpid(p, 0)[1]) != 0]
+    if failed:
+        raise RuntimeError(f"{len(failed)} figure(s) failed")

@@ -30,7 +30,7 @@ from adaptive_spring.errors import AspringError
 from adaptive_spring.experiment import LOG_COLUMNS, RunResult, conventions
 from adaptive_spring.io import atomic_write
 from adaptive_spring.model import model_hash, model_path
-from adaptive_spring.plotworker import PlotWorker
+from adaptive_spring.plotworker import FIGURE_FILES, PlotWorker
 from adaptive_spring.sweep import TABLE_COLUMNS, ScenarioOutcome
 
 CHECK_COLUMNS = ("ratio", "k", "alpha0")
@@ -182,7 +182,8 @@ def write_results(
                 write_run(run, path)
                 written.append(path)
     if plotter is not None:
-        plotter.submit(outcomes, out_dir)
+        rest = tuple(f for f in FIGURE_FILES if f not in plotter.submitted)
+        plotter.submit(outcomes, out_dir, figures=rest)
     caption = (
         f"aspring sweep {cfg.name}: Joule energy (K = {outcomes[0].baseline.scenario.K}) over "
         "whole cycles of a 10 s log at 100 Hz, MuJoCo twin."

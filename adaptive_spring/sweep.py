@@ -78,9 +78,9 @@ def _fit_or_fail(o: ScenarioOutcome, fitter: Callable[[], SpringFit]) -> SpringF
     return f
 
 
-def run_scenario(stand: Stand, scenario: Scenario, label: str, *, refine: bool) -> ScenarioOutcome:
-    """Baseline, fit, spring re-run and (optionally) the refinement of one scenario, all on
-    one compiled model. Failures are recorded in the outcome, never raised."""
+def spring_stage(stand: Stand, scenario: Scenario, label: str) -> ScenarioOutcome:
+    """Baseline, closed-form fit and spring re-run of one scenario on one compiled model.
+    Failures are recorded in the outcome, never raised."""
     (base,) = run_batch([Job(stand, scenario)])
     o = ScenarioOutcome(label, base)
     if base.status != "ok":
@@ -97,12 +97,19 @@ def run_scenario(stand: Stand, scenario: Scenario, label: str, *, refine: bool) 
         (o.spring,) = run_batch([Job(stand, scenario, k=o.fit.k, ref=o.fit.alpha0)])
         if o.spring.status != "ok":
             _fail(o, f"spring run: {o.spring.reason}")
-    if refine and o.status == "ok":
+    o.row = table_row(o)
+    return o
+
+
+def refine_stage(stand: Stand, o: ScenarioOutcome) -> ScenarioOutcome:
+    """Refit on the spring re-run and re-run the refined spring (in place)."""
+    if o.status == "ok":
         o.refit = _fit_or_fail(o, lambda: refit(o.spring))
-        if o.status == "ok":
-            (o.refined,) = run_batch([Job(stand, scenario, k=o.refit.k, ref=o.refit.alpha0)])
-            if o.refined.status != "ok":
-                _fail(o, f"refined run: {o.refined.reason}")
+    if o.status == "ok":
+        sc = o.baseline.scenario
+        (o.refined,) = run_batch([Job(stand, sc, k=o.refit.k, ref=o.refit.alpha0)])
+        if o.refined.status != "ok":
+            _fail(o, f"refined run: {o.refined.reason}")
     o.row = table_row(o)
     return o
 
@@ -112,10 +119,16 @@ def run_sweep(
     *,
     progress: Callable[[str], None] | None = None,
     nthread: int | None = None,
+    on_spring_runs: Callable[[list[ScenarioOutcome]], None] | None = None,
 ) -> list[ScenarioOutcome]:
     """Run every scenario of a sweep, ``nthread`` scenarios at a time (default: one per
-    core; MuJoCo releases the GIL while it steps). Failed scenarios get status
-    "failed" and a reason; the sweep goes on. Results are in config order."""
+    core; MuJoCo releases the GIL while it steps).
+
+    Two stages, each over all scenarios: baseline, fit and spring re-run; then (with
+    ``cfg.refine``) the refinement. ``on_spring_runs(outcomes)`` is called between the
+    two (the sweep uses it to start drawing). Failed scenarios get status "failed" and
+    a reason; the sweep goes on. Results are in config order.
+    """
     say = progress or (lambda _msg: None)
     nthread = max(1, (os.cpu_count() or 1) if not nthread else nthread)
     n = len(cfg.scenarios)
@@ -123,29 +136,44 @@ def run_sweep(
     stands: queue.SimpleQueue[Stand] = queue.SimpleQueue()
     for _ in range(workers):
         stands.put(Stand())
-    done = 0
     lock = threading.Lock()
     t0 = time.perf_counter()
+    done = {"spring": 0, "refined": 0}
 
-    def work(i: int) -> ScenarioOutcome:
-        nonlocal done
+    def on_stand(stage: str, fn: Callable[[Stand], ScenarioOutcome]) -> ScenarioOutcome:
         stand = stands.get()
         try:
-            o = run_scenario(stand, cfg.scenarios[i], cfg.labels[i], refine=cfg.refine)
+            o = fn(stand)
         finally:
             stands.put(stand)
         with lock:
-            done += 1
+            done[stage] += 1
             r = o.row
+            ratio = r["ratio"] if stage == "spring" else r["ratio_refined"]
+            k = r["k"] if stage == "spring" else r["k_refined"]
+            a0 = r["alpha0"] if stage == "spring" else r["alpha0_refined"]
             say(
-                f"[{done}/{n}] {o.label}: k={r['k']:.3f} alpha0={r['alpha0']:.3f} "
-                f"ratio={100 * r['ratio']:.3f}% ({o.status}) {time.perf_counter() - t0:.1f} s"
+                f"[{stage} {done[stage]}/{n}] {o.label}: k={k:.3f} alpha0={a0:.3f} "
+                f"ratio={100 * ratio:.3f}% ({o.status}) {time.perf_counter() - t0:.1f} s"
             )
         return o
 
     say(f"sweep {cfg.name}: {n} scenarios on {workers} thread(s)")
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        outcomes = list(pool.map(work, range(n)))
+        outcomes = list(
+            pool.map(
+                lambda i: on_stand(
+                    "spring", lambda st: spring_stage(st, cfg.scenarios[i], cfg.labels[i])
+                ),
+                range(n),
+            )
+        )
+        if on_spring_runs is not None:
+            on_spring_runs(outcomes)
+        if cfg.refine:
+            outcomes = list(
+                pool.map(lambda o: on_stand("refined", lambda st: refine_stage(st, o)), outcomes)
+            )
     say(f"done: {n} scenarios in {time.perf_counter() - t0:.2f} s")
     return outcomes
 

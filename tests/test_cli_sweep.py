@@ -39,7 +39,8 @@ def test_sweep_writes_every_output(sweep_dir):
             assert json.loads(log.with_suffix(".json").read_text())["conventions"]
     # the table is printed, in the same form as table.md
     assert p.stdout == (out / "table.md").read_text()
-    assert "sweep table1: 6 scenarios" in p.stderr and "[6/6]" in p.stderr  # progress
+    assert "sweep table1: 6 scenarios" in p.stderr  # progress
+    assert "[spring 6/6]" in p.stderr and "[refined 6/6]" in p.stderr
 
 
 def test_table_csv_columns_and_png_files(sweep_dir):
