@@ -7,7 +7,7 @@ nothing else. The sweep also fits, runs the six refined-spring re-runs, writes 1
 log CSVs, the tables, metadata and three PNG plots. The two are interleaved N times
 (this machine is noisy) and the ratio of the medians is printed.
 
-    python benchmarks/table1.py [--repeat N]
+    python benchmarks/table1.py [--repeat N] [--no-refine] [--no-plots]
 """
 
 from __future__ import annotations
@@ -38,10 +38,25 @@ def timed(cmd: list[str]) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument(
+        "--no-refine",
+        action="store_true",
+        help="time the sweep without the refinement (12 runs, like the raw side)",
+    )
+    ap.add_argument("--no-plots", action="store_true", help="time the sweep without the PNGs")
     args = ap.parse_args()
-    out = Path(tempfile.mkdtemp()) / "table1"
-    sweep = [sys.executable, "-m", "adaptive_spring", "sweep", "configs/table1.yaml",
-             "--quiet", "--out", str(out)]  # fmt: skip
+    tmp = Path(tempfile.mkdtemp())
+    config = ROOT / "configs" / "table1.yaml"
+    if args.no_refine:
+        text = config.read_text().replace("refine: true", "refine: false")
+        config = tmp / "table1.yaml"
+        config.write_text(text)
+    sweep = [sys.executable, "-m", "adaptive_spring", "sweep", str(config), "--quiet",
+             "--out", str(tmp / "table1")]  # fmt: skip
+    if args.no_plots:
+        sweep.append("--no-plots")
+    what = "12 runs" if args.no_refine else "18 runs"
+    what += " + fit + files" + ("" if args.no_plots else " + plots")
     raw = [sys.executable, str(ROOT / "benchmarks" / "raw_table1.py")]
     timed(sweep)  # warm the file cache; also writes the springs the raw side uses
     ts, tr = [], []
@@ -49,10 +64,8 @@ def main() -> None:
         tr.append(timed(raw))
         ts.append(timed(sweep))
     ms, mr = statistics.median(ts), statistics.median(tr)
-    print(f"aspring sweep (end to end, 18 runs + fit + files + plots): median {ms:.3f} s "
-          f"(min {min(ts):.3f})")  # fmt: skip
-    print(f"raw MuJoCo stepping of the 12 runs:                         median {mr:.3f} s "
-          f"(min {min(tr):.3f})")  # fmt: skip
+    print(f"aspring sweep (end to end, {what}): median {ms:.3f} s (min {min(ts):.3f})")
+    print(f"raw MuJoCo stepping of the 12 runs: median {mr:.3f} s (min {min(tr):.3f})")
     print(f"ratio sweep/raw: {ms / mr:.2f} (medians of {args.repeat}), "
           f"{min(ts) / min(tr):.2f} (minima)")  # fmt: skip
 
