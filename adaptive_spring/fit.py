@@ -24,6 +24,7 @@ import numpy as np
 from adaptive_spring.constants import K_JOULE
 from adaptive_spring.energy import EnergyModel, joule_energy, mean_power
 from adaptive_spring.errors import FitError
+from adaptive_spring.optimize import golden_section
 
 
 @dataclass(frozen=True)
@@ -297,22 +298,7 @@ def _ls_box(
 
 def _golden(f, lo: float, hi: float, *, iters: int = 90) -> float:
     """Minimizer of a convex (unimodal) f on [lo, hi] by golden-section search."""
-    g = (np.sqrt(5.0) - 1.0) / 2.0
-    a, b = lo, hi
-    c, d = b - g * (b - a), a + g * (b - a)
-    fc, fd = f(c), f(d)
-    for _ in range(iters):
-        if b - a <= 1e-13 * max(1.0, abs(a) + abs(b)):
-            break
-        if fc <= fd:
-            b, d, fd = d, c, fc
-            c = b - g * (b - a)
-            fc = f(c)
-        else:
-            a, c, fc = c, d, fd
-            d = a + g * (b - a)
-            fd = f(d)
-    x = 0.5 * (a + b)
+    x = golden_section(f, lo, hi, iters=iters)
     # The ends may be better when the minimum sits on a bound.
     return min((x, lo, hi), key=f)
 

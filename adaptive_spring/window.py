@@ -45,12 +45,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from adaptive_spring.errors import FitError, LogError
+from adaptive_spring.optimize import golden_section
 
 MIN_PERIOD = 4.0  # samples; below this a "cycle" is sampling noise
 OCTAVE_SLACK = 0.1  # a shorter-lag minimum this close to the deepest one is preferred
 TORQUE_TOL = 0.05  # torque cycle-to-cycle RMS difference always accepted, / cycle ptp
 ANGLE_MIN_STD = 1e-3  # rad; an angle that moves less leaves the spring fit degenerate
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
 
 @dataclass(frozen=True)
@@ -232,19 +232,7 @@ def refine_period(x: np.ndarray, *, period: float) -> float:
     lo, hi = max(period - 1.0, MIN_PERIOD), period + 1.0
     if hi * 2 > x.size - 1:
         hi = max((x.size - 1) / 2.0, lo)
-    a, b = lo, hi
-    c1, c2 = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
-    f1, f2 = cost(c1), cost(c2)
-    for _ in range(40):  # interval shrinks to ~2e-8 samples
-        if f1 <= f2:
-            b, c2, f2 = c2, c1, f1
-            c1 = b - _GOLDEN * (b - a)
-            f1 = cost(c1)
-        else:
-            a, c1, f1 = c1, c2, f2
-            c2 = a + _GOLDEN * (b - a)
-            f2 = cost(c2)
-    return 0.5 * (a + b)
+    return golden_section(cost, lo, hi, iters=40)  # bracket shrinks to ~2e-8 samples
 
 
 def find_window(
