@@ -49,6 +49,25 @@ LOG_COLUMNS = (
     "tau_motor",
     "tau_spring",
 )
+# Log columns read from MuJoCo sensors (the MJCF's <sensor> names); the others are the
+# time, the references and the spring torque.
+SENSOR_COLUMNS = {
+    "h": "h",
+    "hip_roll": "hip_roll",
+    "hip_pitch": "hip_pitch",
+    "alpha": "alpha",
+    "alpha_dot": "alpha_dot",
+    "tau_motor": "tau_knee",
+}
+_SENSOR_IDX = np.array([LOG_COLUMNS.index(c) for c in SENSOR_COLUMNS])
+_COL = {c: i for i, c in enumerate(LOG_COLUMNS)}
+
+
+def _sensor_adr(stand: Stand) -> np.ndarray:
+    """sensordata addresses of the SENSOR_COLUMNS, in order."""
+    return np.array([stand.sensor_adr[name] for name in SENSOR_COLUMNS.values()])
+
+
 LOG_UNITS = {
     "t": "s",
     "h": "m",
@@ -238,6 +257,7 @@ class Stepper:
         self.n_warm = round(scenario.warmup * scenario.control_rate)
         self.tick_index = 0  # ticks since t = -warmup
         self._block_start = -1
+        self._adr = _sensor_adr(stand)
         reset(stand, scenario, self.time)
 
     @property
@@ -277,17 +297,11 @@ class Stepper:
         d.ctrl[:] = ctrl
         mujoco.mj_forward(m, d)  # sensors at t_i with the new reference
         row = np.empty(len(LOG_COLUMNS)) if out is None else out
-        s, a = d.sensordata, st.sensor_adr
-        row[0] = self.time
-        row[1] = s[a["h"]]
-        row[2] = h_ref
-        row[3] = s[a["hip_roll"]]
-        row[4] = s[a["hip_pitch"]]
-        row[5] = s[a["alpha"]]
-        row[6] = alpha_ref
-        row[7] = s[a["alpha_dot"]]
-        row[8] = s[a["tau_knee"]]
-        row[9] = d.qfrc_spring[st.knee_dof]
+        row[_SENSOR_IDX] = d.sensordata[self._adr]
+        row[_COL["t"]] = self.time
+        row[_COL["h_ref"]] = h_ref
+        row[_COL["alpha_ref"]] = alpha_ref
+        row[_COL["tau_spring"]] = d.qfrc_spring[st.knee_dof]
         mujoco.mj_step(m, d, self.scenario.steps_per_tick)
         self.tick_index += 1
         return row
@@ -307,7 +321,7 @@ def run(stand: Stand, scenario: Scenario, *, k: float = 0.0, ref: float = 0.0) -
     rows = np.empty((n_log, len(LOG_COLUMNS)))
     for j in range(n_log):
         stepper.tick(rows[j])
-    log = {name: rows[:, i] for i, name in enumerate(LOG_COLUMNS)}
+    log = {name: np.ascontiguousarray(rows[:, i]) for i, name in enumerate(LOG_COLUMNS)}
     result = _result(scenario, k, ref, log, divergence(stand.data, log))
     result.wall_s = time.perf_counter() - wall
     return result
@@ -379,22 +393,14 @@ def run_batch(jobs: list[Job], *, nthread: int = 0) -> list[RunResult]:
         st, sc = job.stand, job.scenario
         nps = sc.steps_per_tick
         samp = sens[i, n_warm * nps : (n_warm + n_log) * nps : nps]
-        a = st.sensor_adr
-        alpha = samp[:, a["alpha"]]
-        log = {
-            "t": (np.arange(n_log)) / sc.control_rate,
-            "h": samp[:, a["h"]],
-            "h_ref": h_ref[n_warm:],
-            "hip_roll": samp[:, a["hip_roll"]],
-            "hip_pitch": samp[:, a["hip_pitch"]],
-            "alpha": alpha,
-            "alpha_ref": q_ref[n_warm:, 2],
-            "alpha_dot": samp[:, a["alpha_dot"]],
-            "tau_motor": samp[:, a["tau_knee"]],
-            # MuJoCo's qfrc_spring, with its own arithmetic: -k*(qpos - qpos_spring)
-            "tau_spring": -st.model.jnt_stiffness[st.knee_joint]
-            * (alpha - st.model.qpos_spring[st.knee_qpos]),
-        }
+        cols = dict(zip(SENSOR_COLUMNS, samp[:, _sensor_adr(st)].T, strict=True))
+        cols["t"] = np.arange(n_log) / sc.control_rate
+        cols["h_ref"] = h_ref[n_warm:]
+        cols["alpha_ref"] = q_ref[n_warm:, 2]
+        # MuJoCo's qfrc_spring, with its own arithmetic: -k*(qpos - qpos_spring)
+        k_knee = st.model.jnt_stiffness[st.knee_joint]
+        cols["tau_spring"] = -k_knee * (cols["alpha"] - st.model.qpos_spring[st.knee_qpos])
+        log = {c: np.ascontiguousarray(cols[c]) for c in LOG_COLUMNS}
         if reset_run[i]:  # rerun alone with the plain loop, which reports MuJoCo's warning
             results.append(run(st, sc, k=job.k, ref=job.ref))
             continue
