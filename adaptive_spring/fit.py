@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from adaptive_spring.constants import K_JOULE
-from adaptive_spring.energy import EnergyModel, joule_energy, mean_power
+from adaptive_spring.energy import EnergyModel, mean_power
 from adaptive_spring.errors import FitError
 from adaptive_spring.optimize import golden_section
 
@@ -89,20 +89,8 @@ def fit_spring(*, alpha: np.ndarray, tau: np.ndarray, dt: float, K: float = K_JO
         raise FitError("torque does not depend on angle: no finite equilibrium angle")
     intercept = t_mean - slope * a_mean
     alpha0 = -intercept / slope
-    resid = tau - (slope * alpha + intercept)
-    E0 = joule_energy(tau, dt=dt, K=K)
-    E_pred = joule_energy(resid, dt=dt, K=K)
-    return SpringFit(
-        k=k,
-        alpha0=alpha0,
-        E0=E0,
-        E_pred=E_pred,
-        P0=mean_power(E0, n_samples=n, dt=dt),
-        P_pred=mean_power(E_pred, n_samples=n, dt=dt),
-        ratio_pred=E_pred / E0 if E0 > 0 else float("nan"),
-        residual_rms=float(np.sqrt(np.mean(resid**2))),
-        n=n,
-        dt=dt,
+    return _summary(
+        alpha=alpha, tau=tau, dt=dt, k=k, alpha0=alpha0, model=EnergyModel(K=K), omega=None
     )
 
 
