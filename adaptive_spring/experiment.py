@@ -186,6 +186,7 @@ class RunResult:
             "status": self.status,
             "reason": self.reason,
             "scenario": s.to_dict(),
+            "units": LOG_UNITS,
             "conventions": conventions(s),
         }
 
@@ -221,8 +222,9 @@ def configure(stand: Stand, scenario: Scenario, *, k: float, ref: float) -> None
     stand.set_spring(k=k, ref=ref)
 
 
-def references(scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """h_ref (n,), q_ref (n, 3) and ctrl (n, 3) at times t (s)."""
+def references(scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, ...]:
+    """h_ref (n,), q_ref (n, 3), ctrl (n, 3), hdot_ref (n,) and qdot_ref (n, 3) at times
+    t (s)."""
     h, hdot = base_height(t, h0=scenario.h0, A=scenario.A, T=scenario.T)
     q, qdot = leg_ik(h, hdot)
     return h, q, position_control(q, qdot), hdot, qdot

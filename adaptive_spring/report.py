@@ -226,7 +226,7 @@ def _key(r: dict) -> tuple:
     return tuple(round(float(r[c]), 9) for c in ("m", "T", "A", "h0"))
 
 
-def check(rows: list[dict], reference: list[dict], *, rtol: float, atol_alpha0: float = 0.0):
+def check(rows: list[dict], reference: list[dict], *, rtol: float) -> list[tuple]:
     """Compare ratio, k and alpha0 with a reference table.
 
     Returns a list of drift records (label, column, reference, current, rel) for every
