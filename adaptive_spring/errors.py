@@ -24,3 +24,15 @@ class LogError(AspringError):
 
 class FitError(AspringError):
     """A spring fit is degenerate or infeasible."""
+
+
+class InputError(AspringError):
+    """An input file or option cannot be read or used (not a regular file, too large,
+    not UTF-8 text, unwritable output)."""
+
+
+def clip(value: object, limit: int = 80) -> str:
+    """``repr`` of a value cut to ``limit`` characters, for quoting input in a message."""
+    text = repr(value) if not isinstance(value, str) else value
+    text = text.replace("\n", "\\n").replace("\r", "\\r")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
