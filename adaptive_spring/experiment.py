@@ -59,8 +59,9 @@ SENSOR_COLUMNS = {
     "alpha_dot": "alpha_dot",
     "tau_motor": "tau_knee",
 }
-_SENSOR_IDX = np.array([LOG_COLUMNS.index(c) for c in SENSOR_COLUMNS])
-_COL = {c: i for i, c in enumerate(LOG_COLUMNS)}
+COLUMN_INDEX = {c: i for i, c in enumerate(LOG_COLUMNS)}  # name -> position in a tick() row
+_SENSOR_IDX = np.array([COLUMN_INDEX[c] for c in SENSOR_COLUMNS])
+_COL = COLUMN_INDEX
 
 
 def _sensor_adr(stand: Stand) -> np.ndarray:
