@@ -21,6 +21,7 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 
 from adaptive_spring.errors import AspringError  # noqa: E402
 from adaptive_spring.plotworker import PlotWorker  # noqa: E402
+from adaptive_spring.scenario import scenario_options  # noqa: E402
 
 app = typer.Typer(
     name="aspring",
@@ -110,28 +111,54 @@ def _sweep(
         raise typer.Exit(EXIT_FAILED_ROWS)
 
 
+def _check_out_file(path: Path, *, option: str = "--out") -> None:
+    """Refuse, before any work, an output file (and its ``.json`` beside it) that cannot
+    be written atomically: a folder, a device, a file in an unwritable folder."""
+    import tempfile
+
+    from adaptive_spring.errors import InputError
+
+    if path.suffix == ".json":
+        raise InputError(f"{option} {path}: the summary goes beside the log as .json; "
+                         "give the log another suffix")  # fmt: skip
+    for p in (path, path.with_suffix(".json")):
+        if p.is_dir() or str(p) in ("", "."):
+            raise InputError(f"{option} {p}: is a folder, not a file")
+        if p.exists() and not p.is_file():
+            raise InputError(f"{option} {p}: is not a regular file")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent  # write_run creates the missing folders
+    if not folder.is_dir():
+        raise InputError(f"{option} {path}: {folder} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".aspring-probe.")
+    except OSError as e:
+        raise InputError(f"{option} {path}: cannot write in {folder}: {e.strerror}") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
 @app.command()
+@scenario_options()
 def simulate(
     out: Annotated[Path, typer.Option(help="log CSV to write (read by `aspring fit`)")],
-    m: Annotated[float, typer.Option("--m", help="upper-body mass, kg")] = 4.1,
-    T: Annotated[float, typer.Option("--T", help="period, s")] = 1.88,
-    A: Annotated[float, typer.Option("--A", help="amplitude, m")] = 0.05,
-    h0: Annotated[float, typer.Option("--h0", help="mean base height, m")] = 0.2,
     k: Annotated[float, typer.Option("--k", help="knee spring stiffness, N*m/rad")] = 0.0,
     ref: Annotated[float, typer.Option("--ref", help="spring equilibrium alpha0, rad")] = 0.0,
-    duration: Annotated[float, typer.Option(help="logged time, s")] = 10.0,
-    timestep: Annotated[float, typer.Option(help="physics timestep, s")] = 0.001,
-    integrator: Annotated[str, typer.Option(help="MuJoCo integrator")] = "implicitfast",
     as_json: Annotated[bool, typer.Option("--json", help="print a JSON summary")] = False,
+    *,
+    scenario,  # noqa: ANN001  (a validated Scenario from the schema's options)
 ) -> None:
-    """One run of a scenario, with an optional knee spring; writes a 100 Hz log CSV."""
-    from adaptive_spring.experiment import Scenario, require_ok, run
+    """One run of a scenario, with an optional knee spring; writes a log CSV at the control
+    rate (100 Hz)."""
+    from adaptive_spring.experiment import require_ok, run
     from adaptive_spring.model import Stand
     from adaptive_spring.report import write_run
+    from adaptive_spring.scenario import check_number
 
-    scenario = Scenario(m=m, T=T, A=A, h0=h0, duration=duration, timestep=timestep,
-                        integrator=integrator)  # fmt: skip
-    scenario.validate()
+    check_number(k, name="--k", bound="nonnegative")
+    check_number(ref, name="--ref")
+    _check_out_file(out)
     result = require_ok(run(Stand(), scenario, k=k, ref=ref))
     write_run(result, out)
     summary = {**result.summary(), "log": str(out)}

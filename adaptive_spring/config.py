@@ -13,72 +13,74 @@ Schema (every key optional except ``name``; unknown keys are errors)::
       T: [0.94, 1.88]
     refine: true                 # refit on the spring re-run and re-run the refined spring
 
-Units are SI and radians (see ``experiment.Scenario``). Errors are ConfigError with
-one line that names the file, the field and the value.
+The scenario keys, their units, defaults and limits are ``scenario.FIELDS``; the grid
+axes are the fields marked ``grid``. Units are SI and radians.
+
+``name`` and ``label`` become file and folder names: letters, digits, ``_``, ``.`` and
+``-``, not starting with ``.`` or ``-`` (so never ``.``, ``..``, a path or empty), at
+most 100 characters.
+
+The YAML is read as YAML 1.2's core schema, not PyYAML's YAML 1.1: ``1e-6`` is a
+number, ``yes``/``no``/``on``/``off`` are strings, ``010`` is ten, there are no
+sexagesimal numbers or timestamps. A key given twice in one mapping is an error, an
+explicit ``null`` for a field is an error (leave the key out for the default), and the
+document may not nest deeper than ``MAX_DEPTH`` or expand (through aliases) to more
+than ``MAX_EXPANDED`` nodes plus scalar characters, so an alias bomb is refused before
+it is built. A sweep has at most ``MAX_SCENARIOS`` scenarios.
+
+Errors are ConfigError (InputError for a file that cannot be read as text) with one
+line that names the file, the field or line, and the value, quoted in short.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
 import math
+import re
+import reprlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from adaptive_spring.errors import ConfigError
-from adaptive_spring.experiment import Scenario
+from adaptive_spring.errors import ConfigError, clip
+from adaptive_spring.scenario import (
+    MAX_NAME,
+    SAFE_NAME,
+    SCHEMA,
+    Grid,
+    Scenario,
+    ScenarioOverrides,
+    Schema,
+)
 
-SCENARIO_FIELDS = (
-    "m",
-    "T",
-    "A",
-    "h0",
-    "duration",
-    "warmup_min",
-    "timestep",
-    "integrator",
-    "control_rate",
-    "K",
+__all__ = ["Grid", "ScenarioOverrides", "SweepConfig", "load_config", "parse_config"]
+
+MAX_DEPTH = 32  # nesting of the YAML document
+MAX_EXPANDED = 1_000_000  # nodes + scalar characters after alias expansion
+MAX_SCENARIOS = 10_000  # scenarios in one sweep
+NAME_RULE = (
+    "must be a plain file name: letters, digits, '_', '.' and '-', not starting with '.' or '-'"
 )
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True)
+@functools.cache
+def sweep_model(schema: Schema = SCHEMA) -> type[BaseModel]:
+    """The pydantic model of a whole sweep config, over a scenario schema."""
 
+    class SweepFile(BaseModel):
+        model_config = ConfigDict(extra="forbid", strict=True)
 
-class ScenarioOverrides(_Strict):
-    """Any subset of the scenario fields, plus a label."""
+        name: str = Field(pattern=SAFE_NAME, max_length=MAX_NAME)
+        base: schema.overrides = schema.overrides()  # type: ignore[valid-type]
+        variants: list[schema.overrides] | None = None  # type: ignore[valid-type]
+        grid: schema.grid | None = None  # type: ignore[valid-type]
+        refine: bool = True
 
-    label: str | None = Field(default=None, pattern=r"^[A-Za-z0-9_.\-]+$")
-    m: float | None = None
-    T: float | None = None
-    A: float | None = None
-    h0: float | None = None
-    duration: float | None = None
-    warmup_min: float | None = None
-    timestep: float | None = None
-    integrator: Literal["euler", "rk4", "implicit", "implicitfast"] | None = None
-    control_rate: float | None = None
-    K: float | None = None
-
-
-class Grid(_Strict):
-    m: list[float] | None = None
-    T: list[float] | None = None
-    A: list[float] | None = None
-    h0: list[float] | None = None
-
-
-class SweepFile(_Strict):
-    name: str = Field(pattern=r"^[A-Za-z0-9_.\-]+$")
-    base: ScenarioOverrides = ScenarioOverrides()
-    variants: list[ScenarioOverrides] | None = None
-    grid: Grid | None = None
-    refine: bool = True
+    return SweepFile
 
 
 @dataclass(frozen=True)
@@ -99,43 +101,64 @@ class SweepConfig:
 
 
 def default_label(s: Scenario) -> str:
-    return f"m{s.m:g}_T{s.T:g}_A{s.A:g}_h0{s.h0:g}"
+    """``<field><value>`` of every grid-axis field, e.g. ``m4.1_T1.88_A0.05_h00.2``."""
+    return "_".join(f"{f.name}{getattr(s, f.name):g}" for f in s.schema.fields if f.grid)
+
+
+_repr = reprlib.Repr()
+_repr.maxstring = _repr.maxother = 60
+_repr.maxlist = _repr.maxdict = _repr.maxtuple = 4
+_repr.maxlevel = 2
+
+
+def _quote(value: object) -> str:
+    """A short repr of any input value: bounded work and length, whatever its size."""
+    return clip(_repr.repr(value))
 
 
 def _loc(loc: tuple) -> str:
     out = ""
     for part in loc:
+        part = part if isinstance(part, int) else clip(str(part), 40)
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
     return out
 
 
-def _scenario(base: dict, over: ScenarioOverrides, where: str, source: str) -> Scenario:
-    values = dict(base)
-    values.update({k: v for k, v in over.model_dump().items() if v is not None and k != "label"})
-    for key, v in values.items():
-        if isinstance(v, float) and not math.isfinite(v):
-            raise ConfigError(f"{source}: {where}.{key}: must be finite, got {v}")
-    scenario = Scenario(**values)
+def _scenario(base: dict, over: dict, where: str, source: str, schema: Schema) -> Scenario:
+    values = {**base, **over}
     try:
+        for key, v in values.items():
+            schema.by_name[key].check(v, name=key)
+        scenario = schema.scenario(**values)
         scenario.validate()
     except ConfigError as e:
         raise ConfigError(f"{source}: {where}: {e}") from None
     return scenario
 
 
-def parse_config(data: object, *, source: str = "<config>") -> SweepConfig:
-    """Validate a config mapping (already parsed from YAML)."""
+def _given(model: BaseModel) -> dict:
+    """The scenario fields a config entry sets (without ``label``)."""
+    return {k: v for k, v in model.model_dump().items() if v is not None and k != "label"}
+
+
+def parse_config(data: object, *, source: str = "<config>", schema: Schema = SCHEMA) -> SweepConfig:
+    """Validate a config mapping (already parsed from YAML) against a scenario schema."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the top level must be a mapping, got {type(data).__name__}")
     try:
-        cfg = SweepFile.model_validate(data)
+        cfg = sweep_model(schema).model_validate(data)
     except ValidationError as e:
         err = e.errors()[0]
-        value = f" (got {err['input']!r})" if err["type"] != "missing" else ""
-        raise ConfigError(f"{source}: {_loc(err['loc'])}: {err['msg']}{value}") from None
+        msg = clip(err["msg"])
+        if err["input"] is None and err["type"] != "missing":
+            msg = "must not be null (leave the key out for its default)"
+        elif err["type"] == "string_pattern_mismatch":
+            msg = NAME_RULE
+        value = f" (got {_quote(err['input'])})" if err["type"] != "missing" else ""
+        raise ConfigError(f"{source}: {_loc(err['loc'])}: {msg}{value}") from None
     if cfg.variants is not None and cfg.grid is not None:
         raise ConfigError(f"{source}: give either 'variants' or 'grid', not both")
-    base = {k: v for k, v in cfg.base.model_dump().items() if v is not None and k != "label"}
+    base = _given(cfg.base)
     scenarios: list[Scenario] = []
     labels: list[str] = []
     if cfg.grid is not None:
@@ -143,17 +166,28 @@ def parse_config(data: object, *, source: str = "<config>") -> SweepConfig:
         for key, values in axes.items():
             if not values:
                 raise ConfigError(f"{source}: grid.{key}: must list at least one value")
-        for combo in itertools.product(*axes.values()):
-            over = ScenarioOverrides(**dict(zip(axes, combo, strict=True)))
-            where = (
-                "grid(" + ", ".join(f"{k}={v:g}" for k, v in zip(axes, combo, strict=True)) + ")"
+        n = math.prod(len(v) for v in axes.values())
+        if n > MAX_SCENARIOS:
+            sizes = " x ".join(f"{len(v)} {k}" for k, v in axes.items())
+            raise ConfigError(
+                f"{source}: grid: {sizes} = {n} scenarios, more than the {MAX_SCENARIOS} "
+                "a sweep may have"
             )
-            scenarios.append(_scenario(base, over, where, source))
+        for combo in itertools.product(*axes.values()):
+            over = dict(zip(axes, combo, strict=True))
+            where = "grid(" + ", ".join(f"{k}={v:g}" for k, v in over.items()) + ")"
+            scenarios.append(_scenario(base, over, where, source, schema))
             labels.append(default_label(scenarios[-1]))
     else:
-        for i, over in enumerate(cfg.variants if cfg.variants is not None else [cfg.base]):
+        entries = cfg.variants if cfg.variants is not None else [cfg.base]
+        if len(entries) > MAX_SCENARIOS:
+            raise ConfigError(
+                f"{source}: variants: {len(entries)} scenarios, more than the {MAX_SCENARIOS} "
+                "a sweep may have"
+            )
+        for i, over in enumerate(entries):
             where = f"variants[{i}]" if cfg.variants is not None else "base"
-            scenarios.append(_scenario(base, over, where, source))
+            scenarios.append(_scenario(base, _given(over), where, source, schema))
             labels.append(over.label or default_label(scenarios[-1]))
     if not scenarios:
         raise ConfigError(f"{source}: variants: the sweep has no scenario")
@@ -163,20 +197,134 @@ def parse_config(data: object, *, source: str = "<config>") -> SweepConfig:
     return SweepConfig(cfg.name, tuple(scenarios), tuple(labels), cfg.refine, data, source)
 
 
-def load_config(path: Path | str) -> SweepConfig:
-    """Read and validate a sweep config file."""
+# -- YAML ---------------------------------------------------------------------------------
+def _loader_class() -> type:
+    """A SafeLoader with YAML 1.2 core-schema scalars, no duplicate keys, bounded nesting
+    and a bound on the alias-expanded size."""
+    import yaml
+    from yaml.constructor import ConstructorError
+
+    class Loader(yaml.SafeLoader):
+        yaml_implicit_resolvers: dict = {}
+
+        def __init__(self, stream: str) -> None:
+            super().__init__(stream)
+            self._depth = 0
+
+        def compose_node(self, parent, index):  # noqa: ANN001, ANN202
+            self._depth += 1
+            try:
+                if self._depth > MAX_DEPTH:
+                    raise yaml.composer.ComposerError(
+                        None,
+                        None,
+                        f"nested deeper than {MAX_DEPTH} levels",
+                        self.peek_event().start_mark,
+                    )
+                return super().compose_node(parent, index)
+            finally:
+                self._depth -= 1
+
+        def get_single_data(self):  # noqa: ANN202
+            node = self.get_single_node()
+            if node is None:
+                return None
+            _check_expanded(node)
+            return self.construct_document(node)
+
+        def construct_mapping(self, node, deep=False):  # noqa: ANN001, ANN202
+            seen: dict = {}
+            if isinstance(node, yaml.MappingNode):
+                for key_node, _ in node.value:
+                    if key_node.tag == "tag:yaml.org,2002:merge":
+                        continue
+                    key = self.construct_object(key_node, deep=True)
+                    try:
+                        first = seen.setdefault(key, key_node.start_mark)
+                    except TypeError:
+                        continue  # unhashable: PyYAML reports it
+                    if first is not key_node.start_mark:
+                        raise ConstructorError(
+                            None, None,
+                            f"duplicate key {_quote(key)} (first given at line {first.line + 1})",
+                            key_node.start_mark,
+                        )  # fmt: skip
+            return super().construct_mapping(node, deep=deep)
+
+    def _check_expanded(root) -> None:  # noqa: ANN001
+        """Size of the document once every alias is expanded, without expanding it."""
+        size: dict[int, int] = {}
+        stack = [(root, False)]
+        while stack:
+            node, done = stack.pop()
+            if id(node) in size and size[id(node)] >= 0:
+                continue
+            children = (
+                [] if isinstance(node, yaml.ScalarNode)
+                else [c for pair in node.value for c in pair] if isinstance(node, yaml.MappingNode)
+                else list(node.value)
+            )  # fmt: skip
+            if not done:
+                if id(node) in size:  # entered and not finished: a recursive alias
+                    raise ConstructorError(
+                        None, None, "recursive alias: the document is infinite", node.start_mark
+                    )
+                size[id(node)] = -1
+                stack.append((node, True))
+                stack.extend((c, False) for c in children)
+                continue
+            n = 1 + (len(node.value) if isinstance(node, yaml.ScalarNode) else 0)
+            n += sum(size[id(c)] for c in children)
+            if n > MAX_EXPANDED:
+                raise ConstructorError(
+                    None, None,
+                    f"the document expands (through aliases) to more than {MAX_EXPANDED} "
+                    "nodes and characters",
+                    node.start_mark,
+                )  # fmt: skip
+            size[id(node)] = n
+
+    core = {
+        "tag:yaml.org,2002:null": (r"^(?:~|null|Null|NULL|)$", "~nN"),
+        "tag:yaml.org,2002:bool": (r"^(?:true|True|TRUE|false|False|FALSE)$", "tTfF"),
+        "tag:yaml.org,2002:int": (r"^(?:[-+]?(?:0|[1-9][0-9]*)|0x[0-9a-fA-F]+)$", "-+0123456789"),
+        "tag:yaml.org,2002:float": (
+            r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+            r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$",
+            "-+.0123456789",
+        ),
+        "tag:yaml.org,2002:merge": (r"^<<$", "<"),
+    }
+    for tag, (regexp, first) in core.items():
+        Loader.add_implicit_resolver(tag, re.compile(regexp), list(first))
+    Loader.add_implicit_resolver("tag:yaml.org,2002:null", re.compile(r"^$"), [""])
+    return Loader
+
+
+@functools.cache
+def _loader() -> type:
+    return _loader_class()
+
+
+def load_text(text: str, *, source: str = "<config>") -> SweepConfig:
+    """Parse and validate the text of a sweep config."""
     import yaml
 
-    path = Path(path)
+    loader = _loader()(text)
     try:
-        text = path.read_text()
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read config: {e.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
+        data = loader.get_single_data()
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(e, "problem", None) or "invalid YAML"
-        raise ConfigError(f"{path}: malformed YAML{where}: {problem}") from None
-    return parse_config(data, source=str(path))
+        raise ConfigError(f"{source}: malformed YAML{where}: {clip(problem, 120)}") from None
+    finally:
+        loader.dispose()
+    return parse_config(data, source=source)
+
+
+def load_config(path: Path | str) -> SweepConfig:
+    """Read and validate a sweep config file (a regular UTF-8 file of bounded size)."""
+    from adaptive_spring.io import read_text
+
+    return load_text(read_text(path, what="config"), source=str(path))

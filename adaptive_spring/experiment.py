@@ -8,8 +8,8 @@ Semantics of a run (all SI units, radians):
   with ``kp = 300``, ``kv = 1`` and ``ctrl = q_ref + (kv/kp)*qdot_ref``.
 - The state starts at ``t = -warmup`` in the IK pose with the reference velocities.
   ``warmup`` is ``warmup_min`` (5 s) rounded up to whole periods, so the start-up
-  transient dies out (the PD-held stand rings at ~3.8 Hz, decaying in ~1 s) and
-  logging starts at phase 0.
+  transient dies out (the PD-held stand bounces at ~4.8 Hz at m = 4.1 kg and ~3.55 Hz
+  at 8.1 kg, decaying in ~0.6 s and ~1.1 s) and logging starts at phase 0.
 - Then ``duration`` (10 s) is logged at the control rate: sample ``i`` is taken at
   ``t_i = i/control_rate`` right after the reference update, i.e. it is exactly what
   the PD applies during the first physics step of that control interval.
@@ -24,18 +24,17 @@ spring torque is ``tau_spring = -k*(alpha - ref)``, MuJoCo's ``qfrc_spring``.
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
-from adaptive_spring import constants as C
 from adaptive_spring.energy import joule_energy, mean_power
-from adaptive_spring.errors import ConfigError, SimulationError
-from adaptive_spring.model import Stand
-from adaptive_spring.trajectory import base_height, check_reachable, leg_ik, position_control
+from adaptive_spring.errors import SimulationError
+from adaptive_spring.model import Stand, facts
+from adaptive_spring.scenario import Scenario
+from adaptive_spring.trajectory import base_height, leg_ik, position_control
 
 LOG_COLUMNS = (
     "t",
@@ -81,65 +80,6 @@ LOG_UNITS = {
     "tau_motor": "N*m",
     "tau_spring": "N*m",
 }
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """One task of the stand and the numerics it is simulated with.
-
-    m: upper-body mass, kg. T: period, s. A: amplitude, m. h0: mean base height, m.
-    duration: logged time, s. warmup_min: minimum warm-up, s (rounded up to whole
-    periods). timestep: physics step, s. integrator: MuJoCo integrator name.
-    control_rate: reference update and logging rate, Hz. K: Joule-model constant.
-    """
-
-    m: float = C.UPPER_BODY_MASS
-    T: float = 1.88
-    A: float = 0.05
-    h0: float = 0.2
-    duration: float = C.DURATION
-    warmup_min: float = C.WARMUP_MIN
-    timestep: float = C.TIMESTEP
-    integrator: str = C.INTEGRATOR
-    control_rate: float = C.CONTROL_RATE
-    K: float = C.K_JOULE
-
-    def validate(self) -> None:
-        """Raise ConfigError naming the first non-physical field."""
-        for name in ("m", "T", "duration", "timestep", "control_rate", "K"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"{name} must be a finite number > 0, got {v!r}")
-        for name in ("A", "warmup_min"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
-        if self.duration < self.T:
-            raise ConfigError(f"duration={self.duration} s is shorter than one period T={self.T} s")
-        ratio = 1.0 / (self.control_rate * self.timestep)
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ConfigError(
-                f"timestep={self.timestep} s must divide the control period "
-                f"1/control_rate={1 / self.control_rate} s"
-            )
-        check_reachable(h0=self.h0, A=self.A)
-
-    @property
-    def steps_per_tick(self) -> int:
-        return round(1.0 / (self.control_rate * self.timestep))
-
-    @property
-    def warmup(self) -> float:
-        """Warm-up duration, s: ``warmup_min`` rounded up to whole periods (at least one)."""
-        return max(1, math.ceil(self.warmup_min / self.T - 1e-9)) * self.T
-
-    @property
-    def n_cycles(self) -> int:
-        """Whole periods in the logged duration."""
-        return int(math.floor(self.duration / self.T + 1e-9))
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass
@@ -193,23 +133,27 @@ class RunResult:
 
 
 def conventions(s: Scenario) -> dict:
-    """The conventions every output carries."""
+    """The conventions every output carries; the stand's numbers are read from the
+    compiled built-in model (``model.facts``), the units from the scenario schema."""
+    f = facts()
     return {
         "units": "SI (m, kg, s, N*m), angles in rad",
         "torque_sign": "positive in the joint's positive direction; tau_motor is the knee actuator",
-        "angle_zero": "alpha = 0 at a knee bend of 2.73 rad from straight (authors' CAD pose); "
-        "negative alpha extends the leg",
+        "angle_zero": f"alpha = 0 at a knee bend of {f.cad_knee_bend:g} rad from straight "
+        "(authors' CAD pose); negative alpha extends the leg",
         "spring": "tau_spring = -k*(alpha - ref), k >= 0",
-        "height": "h = slider coordinate, positive up; hip-to-foot distance = 0.105 m + h",
+        "height": "h = slider coordinate, positive up; hip-to-foot distance = "
+        f"{f.hip_foot_offset:g} m + h",
         "timestep_s": s.timestep,
         "integrator": s.integrator,
         "control_rate_hz": s.control_rate,
-        "pd": {"kp": C.KP, "kv": C.KV, "ctrl": "q_ref + (kv/kp)*qdot_ref, held between updates"},
+        "pd": {"kp": f.kp, "kv": f.kv, "ctrl": "q_ref + (kv/kp)*qdot_ref, held between updates"},
         "warmup_s": s.warmup,
         "logged_s": s.duration,
         "energy": f"E = K*sum(tau_motor^2)*dt, K = {s.K}, dt = {1 / s.control_rate} s, "
         "over whole cycles from t = 0",
         "sample_instant": "right after each reference update",
+        "scenario_units": s.schema.units(),
     }
 
 

@@ -13,7 +13,9 @@ varies is changed in place between runs, never by recompiling:
 
 from __future__ import annotations
 
+import functools
 import hashlib
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -22,14 +24,10 @@ import numpy as np
 
 from adaptive_spring.constants import JOINTS
 from adaptive_spring.errors import ConfigError
+from adaptive_spring.scenario import INTEGRATORS as INTEGRATOR_NAMES
 
 MODEL_FILE = "leg_stand.xml"
-INTEGRATORS = {
-    "euler": mujoco.mjtIntegrator.mjINT_EULER,
-    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
-    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-}
+INTEGRATORS = {n: getattr(mujoco.mjtIntegrator, f"mjINT_{n.upper()}") for n in INTEGRATOR_NAMES}
 
 
 def model_path() -> Path:
@@ -40,6 +38,64 @@ def model_path() -> Path:
 def model_hash(path: Path | None = None) -> str:
     """SHA-256 of the model file's bytes."""
     return hashlib.sha256(Path(path or model_path()).read_bytes()).hexdigest()
+
+
+@dataclass(frozen=True)
+class StandFacts:
+    """The stand's geometry and gains as the compiled model has them (SI units, rad).
+
+    thigh_length, shin_length: hip pitch axis to knee axis, knee axis to foot centre, m.
+    hip_foot_offset: hip-to-foot-centre distance at slider height h = 0 with the foot on
+    the ground, m. cad_knee_bend: knee bend from straight at alpha = 0 (the knee joint's
+    ``ref``), rad. kp, kv: the position actuators' gains, N*m/rad and N*m*s/rad (equal on
+    the three joints). upper_body_mass: the base body, kg. leg_mass: hip housing, thigh,
+    shin and foot, kg. gravity: m/s^2. timestep: s. integrator: MuJoCo integrator name.
+    """
+
+    thigh_length: float
+    shin_length: float
+    hip_foot_offset: float
+    cad_knee_bend: float
+    kp: float
+    kv: float
+    upper_body_mass: float
+    leg_mass: float
+    gravity: float
+    timestep: float
+    integrator: str
+
+
+def read_facts(model: mujoco.MjModel) -> StandFacts:
+    """Read ``StandFacts`` from a compiled stand model."""
+    knee = model.joint("knee").id
+    act = np.array([model.actuator(j).id for j in JOINTS])
+    kp = model.actuator_gainprm[act, 0]
+    kv = -model.actuator_biasprm[act, 2]  # a position actuator's bias is -kp*q - kv*qdot
+    if np.ptp(kp) or np.ptp(kv) or np.any(model.actuator_biasprm[act, 1] != -kp):
+        raise ConfigError("the stand model's three actuators must be position servos with "
+                          "equal kp and kv")  # fmt: skip
+    hip_z = model.body("base").pos[2] + model.body("hip").pos[2] + model.body("thigh").pos[2]
+    foot_radius = model.geom("foot").size[0]
+    integrator = next(n for n, v in INTEGRATORS.items() if v == model.opt.integrator)
+    return StandFacts(
+        thigh_length=float(-model.body("shin").pos[2]),
+        shin_length=float(-model.body("foot").pos[2]),
+        hip_foot_offset=float(hip_z - foot_radius - model.geom("ground").pos[2]),
+        cad_knee_bend=float(-model.qpos0[model.jnt_qposadr[knee]]),
+        kp=float(kp[0]),
+        kv=float(kv[0]),
+        upper_body_mass=float(model.body_mass[model.body("base").id]),
+        leg_mass=float(model.body_subtreemass[model.body("hip").id]),
+        gravity=float(-model.opt.gravity[2]),
+        timestep=float(model.opt.timestep),
+        integrator=integrator,
+    )
+
+
+@functools.cache
+def facts() -> StandFacts:
+    """``StandFacts`` of the built-in model (compiled once per process)."""
+    return read_facts(mujoco.MjModel.from_xml_path(str(model_path())))
 
 
 class Stand:

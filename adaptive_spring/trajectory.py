@@ -6,8 +6,8 @@ up, and the hip-to-foot-centre distance is ``HIP_FOOT_OFFSET + h``.
 
 The IK keeps the foot under the hip and hip roll at 0. For a symmetric two-link leg
 with knee bend ``beta`` from straight, the hip-to-foot distance is
-``2*L*cos(beta/2)``; in the authors' angle convention ``alpha = beta - 2.73`` and the
-thigh pitches by ``-beta/2``.
+``2*L*cos(beta/2)``; in the authors' angle convention ``alpha = beta - CAD_KNEE_BEND``
+and the thigh pitches by ``-beta/2``.
 
 Joint reference vectors are ordered as ``constants.JOINTS``:
 (hip_roll, hip_pitch, knee).
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adaptive_spring.constants import CAD_KNEE_BEND, HIP_FOOT_OFFSET, KP, KV, THIGH_LENGTH
+from adaptive_spring.constants import CAD_KNEE_BEND, HIP_FOOT_OFFSET, KP, KV, LINK_LENGTH
 from adaptive_spring.errors import UnreachableError
 
 # Reach limits: the leg must stay bent (a straight knee is a singularity of the IK) and
@@ -28,7 +28,7 @@ MAX_BEND = CAD_KNEE_BEND  # rad
 
 def height_limits() -> tuple[float, float]:
     """Lowest and highest base height h (m) the IK accepts."""
-    two_l = 2 * THIGH_LENGTH
+    two_l = 2 * LINK_LENGTH
     return (
         two_l * np.cos(MAX_BEND / 2) - HIP_FOOT_OFFSET,
         two_l * np.cos(MIN_BEND / 2) - HIP_FOOT_OFFSET,
@@ -71,20 +71,21 @@ def leg_ik(h: np.ndarray, hdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
       ``constants.JOINTS``.
     """
     h = np.asarray(h, dtype=float)
-    c = (HIP_FOOT_OFFSET + h) / (2 * THIGH_LENGTH)
+    c = (HIP_FOOT_OFFSET + h) / (2 * LINK_LENGTH)
     if np.any(c <= -1) or np.any(c >= 1):
         raise UnreachableError(f"base height outside the leg's reach: h in [{h.min()}, {h.max()}]")
     beta = 2 * np.arccos(c)
     # d(beta)/dt = -2/sqrt(1 - c^2) * dc/dt
-    beta_dot = -2 / np.sqrt(1 - c**2) * np.asarray(hdot, dtype=float) / (2 * THIGH_LENGTH)
+    beta_dot = -2 / np.sqrt(1 - c**2) * np.asarray(hdot, dtype=float) / (2 * LINK_LENGTH)
     q = np.stack([np.zeros_like(beta), -beta / 2, beta - CAD_KNEE_BEND], axis=-1)
     qdot = np.stack([np.zeros_like(beta), -beta_dot / 2, beta_dot], axis=-1)
     return q, qdot
 
 
 def knee_angle_to_distance(alpha: np.ndarray) -> np.ndarray:
-    """Hip-to-foot distance (m) of knee angle alpha (rad): ``2L*cos((2.73 + alpha)/2)``."""
-    return 2 * THIGH_LENGTH * np.cos((CAD_KNEE_BEND + np.asarray(alpha)) / 2)
+    """Hip-to-foot distance (m) of knee angle alpha (rad): ``2L*cos((bend + alpha)/2)``,
+    with ``bend = CAD_KNEE_BEND``."""
+    return 2 * LINK_LENGTH * np.cos((CAD_KNEE_BEND + np.asarray(alpha)) / 2)
 
 
 def position_control(

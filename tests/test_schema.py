@@ -1,0 +1,123 @@
+"""One scenario schema: the dataclass, the config models, the CLI options and the metadata
+all derive from ``scenario.FIELDS``, and a field added to the table appears in each."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import typer
+from typer.main import get_command
+
+from adaptive_spring import model, scenario
+from adaptive_spring.cli import app
+from adaptive_spring.config import parse_config
+from adaptive_spring.errors import ConfigError
+from adaptive_spring.experiment import Scenario as ReExported
+from adaptive_spring.experiment import conventions
+from adaptive_spring.scenario import FIELDS, SCHEMA, Scenario, ScenarioField, Schema
+
+NAMES = [f.name for f in FIELDS]
+
+
+def _options(command) -> dict:
+    """option name -> click parameter of a typer command."""
+    return {p.opts[0]: p for p in command.params if p.opts and p.opts[0].startswith("--")}
+
+
+def test_every_form_has_the_schema_fields_in_order():
+    assert ReExported is Scenario
+    assert [f.name for f in dataclasses.fields(Scenario)] == NAMES
+    assert list(Scenario().to_dict()) == NAMES
+    assert list(SCHEMA.overrides.model_fields) == [*NAMES, "label"]
+    assert list(SCHEMA.grid.model_fields) == [f.name for f in FIELDS if f.grid]
+    assert list(conventions(Scenario())["scenario_units"]) == NAMES
+    assert tuple(model.INTEGRATORS) == scenario.INTEGRATORS
+
+
+def test_defaults_and_units_come_from_the_table():
+    assert Scenario().to_dict() == {f.name: f.default for f in FIELDS}
+    assert conventions(Scenario())["scenario_units"] == {f.name: f.unit for f in FIELDS}
+
+
+def test_simulate_options_are_the_schema_fields_with_their_defaults_and_units():
+    opts = _options(get_command(app).commands["simulate"])
+    for f in FIELDS:
+        p = opts[f.option]
+        assert p.default == f.default, f.name
+        assert f.help in p.help and f.unit in p.help
+    # the options users already have keep their names
+    assert {"--m", "--T", "--A", "--h0", "--duration", "--timestep", "--integrator"} <= set(opts)
+    assert set(opts) - {f.option for f in FIELDS} == {"--out", "--k", "--ref", "--json"}
+
+
+# -- a test-only copy of the table with one more field -----------------------------------
+EXTRA = ScenarioField("stroke", "mm", 1.5, "test-only stroke", "positive", grid=True)
+TEST_SCHEMA = Schema((*FIELDS, EXTRA))
+
+
+def _app(schema: Schema, **kw) -> tuple[typer.Typer, list]:
+    got: list = []
+    test_app = typer.Typer(add_completion=False)
+
+    @test_app.command()
+    @schema.options(**kw)
+    def cmd(flag: bool = typer.Option(False, "--flag"), *, scenario) -> None:  # noqa: ANN001
+        got.append((flag, scenario))
+
+    return test_app, got
+
+
+def test_an_added_field_appears_in_every_derived_form():
+    sc = TEST_SCHEMA.scenario(stroke=2.5)
+    assert sc.stroke == 2.5 and TEST_SCHEMA.scenario().stroke == 1.5
+    assert sc.to_dict()["stroke"] == 2.5
+    assert conventions(sc)["scenario_units"]["stroke"] == "mm"
+    assert "stroke" in TEST_SCHEMA.overrides.model_fields
+    assert "stroke" in TEST_SCHEMA.grid.model_fields
+    cfg = parse_config(
+        {"name": "x", "base": {"stroke": 3.0}, "grid": {"stroke": [1.0, 2.0]}}, schema=TEST_SCHEMA
+    )
+    assert [s.stroke for s in cfg.scenarios] == [1.0, 2.0]
+    with pytest.raises(ConfigError, match=r"base: stroke must be a finite number > 0"):
+        parse_config({"name": "x", "base": {"stroke": -1.0}}, schema=TEST_SCHEMA)
+    # the real schema does not know it: the copy did not leak into it
+    with pytest.raises(ConfigError, match=r"base\.stroke"):
+        parse_config({"name": "x", "base": {"stroke": 3.0}})
+
+    test_app, got = _app(TEST_SCHEMA)
+    opts = _options(get_command(test_app))
+    assert "--stroke" in opts and opts["--stroke"].default == 1.5
+    assert "test-only stroke, mm" in opts["--stroke"].help
+    test_app(["--stroke", "4", "--m", "8.1", "--flag"], standalone_mode=False)
+    flag, s = got[-1]
+    assert flag is True and s.stroke == 4.0 and s.m == 8.1 and isinstance(s, TEST_SCHEMA.scenario)
+    with pytest.raises(ConfigError, match=r"^--stroke must be a finite number > 0, got nan$"):
+        test_app(["--stroke", "nan"], standalone_mode=False)
+
+
+def test_options_for_a_subset_and_as_overrides():
+    """The helper for commands that take some fields (bench sim) or only override a
+    config (sweep)."""
+    sub_app, got = _app(SCHEMA, only=("m", "T"))
+    assert {"--m", "--T", "--flag"} == set(_options(get_command(sub_app))) - {"--help"}
+    sub_app(["--T", "0.94"], standalone_mode=False)
+    assert got[-1][1] == Scenario(T=0.94)
+
+    over_app, got = _app(SCHEMA, overrides=True)
+    opts = _options(get_command(over_app))
+    assert all(opts[f.option].default is None for f in FIELDS)
+    over_app(["--m", "8.1", "--integrator", "rk4"], standalone_mode=False)
+    assert got[-1][1] == {"m": 8.1, "integrator": "rk4"}
+    with pytest.raises(ConfigError, match=r"^--A must be a finite number >= 0, got -1"):
+        over_app(["--A", "-1"], standalone_mode=False)
+
+
+def test_validate_names_the_field_for_each_bound():
+    for f in FIELDS:
+        if f.choices:
+            bad = "nope"
+        else:
+            bad = float("nan")
+        with pytest.raises(ConfigError, match=rf"^{f.name} must be"):
+            Scenario(**{f.name: bad}).validate()
