@@ -118,11 +118,13 @@ def _check_out_file(path: Path, *, option: str = "--out") -> None:
 
     from adaptive_spring.errors import InputError
 
+    if path.name in ("", ".", ".."):
+        raise InputError(f"{option} {str(path) or repr('')}: is a folder, not a file")
     if path.suffix == ".json":
         raise InputError(f"{option} {path}: the summary goes beside the log as .json; "
                          "give the log another suffix")  # fmt: skip
     for p in (path, path.with_suffix(".json")):
-        if p.is_dir() or str(p) in ("", "."):
+        if p.is_dir():
             raise InputError(f"{option} {p}: is a folder, not a file")
         if p.exists() and not p.is_file():
             raise InputError(f"{option} {p}: is not a regular file")

@@ -159,10 +159,9 @@ class _ScenarioBase:
         w = self.warmup_min / T  # whole periods of warm-up, rounded up below
         periods = max(1.0, math.ceil(w - 1e-9)) if w <= MAX_TICKS else w
         n_warm = periods * T * rate
-        if n_warm + n_log > MAX_TICKS:
-            field = "warmup_min" if self.warmup_min > T else "T"
+        if n_warm + n_log > MAX_TICKS:  # only a long warmup_min: T <= duration is bounded
             raise ConfigError(
-                f"{field}={getattr(self, field):g} s: the warm-up of {periods * T:.4g} s and "
+                f"warmup_min={self.warmup_min:g} s: the warm-up of {periods * T:.4g} s and "
                 f"duration={duration:g} s take {n_warm + n_log:.4g} control ticks at "
                 f"{rate:g} Hz, more than the {MAX_TICKS} a run may take: needs a warm-up <= "
                 f"{MAX_TICKS / rate - duration:.4g} s"
