@@ -108,6 +108,7 @@ class ScenarioField:
             return
         check_number(value, name=name, bound=self.bound)
 
+
 FIELDS: tuple[ScenarioField, ...] = (
     ScenarioField("m", "kg", 4.1, "upper-body mass", "positive", grid=True),
     ScenarioField("T", "s", 1.88, "period", "positive", grid=True),

@@ -37,9 +37,11 @@ def _one_line_error(capsys, tmp_path: Path, argv: list[str], needle: str) -> str
 
 
 # -- config files -------------------------------------------------------------------------
-BOMB = "name: x\na0: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
-    f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 9)
-) + "base: {label: *a8}\n"
+BOMB = (
+    "name: x\na0: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol, lol]\n"
+    + "".join(f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 9))
+    + "base: {label: *a8}\n"
+)
 
 CONFIG_TEXT = {
     # YAML's own traps
@@ -57,8 +59,11 @@ CONFIG_TEXT = {
     "deep nesting": ("name: x\nbase: " + "[" * 500 + "]" * 500 + "\n", "nested deeper"),
     "long key": ("name: x\nbase: {" + "m" * 5000 + ": 1}\n", "error"),
     "huge grid": (
-        "name: x\ngrid: {m: [" + ", ".join(["4.1"] * 200) + "], T: ["
-        + ", ".join(["1.88"] * 200) + "]}\n",
+        "name: x\ngrid: {m: ["
+        + ", ".join(["4.1"] * 200)
+        + "], T: ["
+        + ", ".join(["1.88"] * 200)
+        + "]}\n",
         "40000 scenarios",
     ),  # fmt: skip
     # names that would leave or hit the output folder
