@@ -41,7 +41,7 @@ import json
 import math
 import re
 import reprlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -93,11 +93,13 @@ class SweepConfig:
     refine: bool
     raw: dict
     source: str
+    overrides: dict = field(default_factory=dict)
 
     @property
     def hash(self) -> str:
-        """SHA-256 of the canonical JSON of the config as read."""
-        return hashlib.sha256(json.dumps(self.raw, sort_keys=True).encode()).hexdigest()
+        """SHA-256 of the canonical JSON of the config as read (with the overrides, if any)."""
+        doc = {"config": self.raw, "overrides": self.overrides} if self.overrides else self.raw
+        return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
 def default_label(s: Scenario) -> str:
@@ -141,8 +143,22 @@ def _given(model: BaseModel) -> dict:
     return {k: v for k, v in model.model_dump().items() if v is not None and k != "label"}
 
 
-def parse_config(data: object, *, source: str = "<config>", schema: Schema = SCHEMA) -> SweepConfig:
-    """Validate a config mapping (already parsed from YAML) against a scenario schema."""
+def parse_config(
+    data: object,
+    *,
+    source: str = "<config>",
+    schema: Schema = SCHEMA,
+    overrides: dict | None = None,
+) -> SweepConfig:
+    """Validate a config mapping (already parsed from YAML) against a scenario schema.
+
+    ``overrides`` (field -> value, e.g. from ``scenario_options(overrides=True)``) replace
+    those fields in every scenario, over the base, the variants and the grid.
+    """
+    overrides = dict(overrides or {})
+    for key in overrides:
+        if key not in schema.by_name:
+            raise ConfigError(f"override {clip(key, 40)!r}: not a scenario field")
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the top level must be a mapping, got {type(data).__name__}")
     try:
@@ -176,7 +192,7 @@ def parse_config(data: object, *, source: str = "<config>", schema: Schema = SCH
         for combo in itertools.product(*axes.values()):
             over = dict(zip(axes, combo, strict=True))
             where = "grid(" + ", ".join(f"{k}={v:g}" for k, v in over.items()) + ")"
-            scenarios.append(_scenario(base, over, where, source, schema))
+            scenarios.append(_scenario(base, {**over, **overrides}, where, source, schema))
             labels.append(default_label(scenarios[-1]))
     else:
         entries = cfg.variants if cfg.variants is not None else [cfg.base]
@@ -187,14 +203,17 @@ def parse_config(data: object, *, source: str = "<config>", schema: Schema = SCH
             )
         for i, over in enumerate(entries):
             where = f"variants[{i}]" if cfg.variants is not None else "base"
-            scenarios.append(_scenario(base, _given(over), where, source, schema))
+            given = {**_given(over), **overrides}
+            scenarios.append(_scenario(base, given, where, source, schema))
             labels.append(over.label or default_label(scenarios[-1]))
     if not scenarios:
         raise ConfigError(f"{source}: variants: the sweep has no scenario")
     if len(set(labels)) != len(labels):
         dup = next(x for x in labels if labels.count(x) > 1)
         raise ConfigError(f"{source}: label {dup!r} is used by more than one scenario")
-    return SweepConfig(cfg.name, tuple(scenarios), tuple(labels), cfg.refine, data, source)
+    return SweepConfig(
+        cfg.name, tuple(scenarios), tuple(labels), cfg.refine, data, source, overrides
+    )
 
 
 # -- YAML ---------------------------------------------------------------------------------
@@ -306,8 +325,8 @@ def _loader() -> type:
     return _loader_class()
 
 
-def load_text(text: str, *, source: str = "<config>") -> SweepConfig:
-    """Parse and validate the text of a sweep config."""
+def load_text(text: str, *, source: str = "<config>", overrides: dict | None = None) -> SweepConfig:
+    """Parse and validate the text of a sweep config (``overrides``: see parse_config)."""
     import yaml
 
     loader = _loader()(text)
@@ -320,11 +339,12 @@ def load_text(text: str, *, source: str = "<config>") -> SweepConfig:
         raise ConfigError(f"{source}: malformed YAML{where}: {clip(problem, 120)}") from None
     finally:
         loader.dispose()
-    return parse_config(data, source=source)
+    return parse_config(data, source=source, overrides=overrides)
 
 
-def load_config(path: Path | str) -> SweepConfig:
-    """Read and validate a sweep config file (a regular UTF-8 file of bounded size)."""
+def load_config(path: Path | str, *, overrides: dict | None = None) -> SweepConfig:
+    """Read and validate a sweep config file (a regular UTF-8 file of bounded size);
+    ``overrides``: see parse_config."""
     from adaptive_spring.io import read_text
 
-    return load_text(read_text(path, what="config"), source=str(path))
+    return load_text(read_text(path, what="config"), source=str(path), overrides=overrides)

@@ -121,3 +121,21 @@ def test_validate_names_the_field_for_each_bound():
             bad = float("nan")
         with pytest.raises(ConfigError, match=rf"^{f.name} must be"):
             Scenario(**{f.name: bad}).validate()
+
+
+def test_command_line_overrides_apply_over_every_scenario_of_a_config(tmp_path):
+    from adaptive_spring.config import load_config
+
+    over_app, got = _app(SCHEMA, overrides=True)
+    over_app(["--timestep", "0.0005", "--duration", "4"], standalone_mode=False)
+    p = tmp_path / "c.yaml"
+    p.write_text("name: c\nbase: {duration: 3.0}\nvariants: [{label: a}, {label: b, T: 0.94}]\n")
+    plain, cfg = load_config(p), load_config(p, overrides=got[-1][1])
+    assert [(s.timestep, s.duration, s.T) for s in cfg.scenarios] == [
+        (0.0005, 4.0, 1.88), (0.0005, 4.0, 0.94),
+    ]  # fmt: skip
+    assert cfg.hash != plain.hash and cfg.raw == plain.raw
+    with pytest.raises(ConfigError, match="override 'mass': not a scenario field"):
+        load_config(p, overrides={"mass": 1.0})
+    with pytest.raises(ConfigError, match=r"variants\[1\]: duration=1 s is shorter"):
+        load_config(p, overrides={"duration": 1.0})
