@@ -137,5 +137,5 @@ def test_command_line_overrides_apply_over_every_scenario_of_a_config(tmp_path):
     assert cfg.hash != plain.hash and cfg.raw == plain.raw
     with pytest.raises(ConfigError, match="override 'mass': not a scenario field"):
         load_config(p, overrides={"mass": 1.0})
-    with pytest.raises(ConfigError, match=r"variants\[1\]: duration=1 s is shorter"):
+    with pytest.raises(ConfigError, match=r"variants\[0\]: duration=1 s is shorter"):
         load_config(p, overrides={"duration": 1.0})
