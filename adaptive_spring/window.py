@@ -198,41 +198,105 @@ def steady_mask(
 
 def _longest_run(ok: np.ndarray) -> tuple[int, int]:
     """(first, last+1) of the longest run of True; the earliest one on a tie."""
-    best = (0, 0)
-    i = 0
-    n = ok.size
-    while i < n:
-        if ok[i]:
-            j = i
-            while j < n and ok[j]:
-                j += 1
-            if j - i > best[1] - best[0]:
-                best = (i, j)
-            i = j
-        else:
-            i += 1
-    return best
+    edges = np.diff(np.concatenate([[0], np.asarray(ok, dtype=np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    if starts.size == 0:
+        return 0, 0
+    i = int(np.argmax(ends - starts))  # argmax: the first of equal maxima
+    return int(starts[i]), int(ends[i])
+
+
+class LagMismatch:
+    """``mean over t of (x(t) - x(t + L))**2`` for any fractional lags ``L``, each in O(1)
+    after an O(n log n) set-up (x linearly interpolated, t over the samples where
+    ``t + L`` lies inside the signal, as :func:`_shifted`).
+
+    With ``L = j + f`` (``0 <= f < 1``), ``x(t+L) = (1-f)*x(t+j) + f*x(t+j+1)``, and the
+    sum of squares over the ``c`` valid starts is ``(1-f)*S(j) + f*S'(j+1) -
+    f*(1-f)*Q(j)``: ``S``, ``S'`` sums of ``(x(t) - x(t+lag))**2`` over the same ``c``
+    starts (from the FFT autocorrelation and prefix sums of ``x**2``) and ``Q`` the sum of
+    squared first differences ``(x(u+1) - x(u))**2``, ``u`` in ``[j, j+c)``. The signal's
+    mean is removed first: the mismatch does not depend on it, and the sums cancel less.
+    """
+
+    def __init__(self, x: np.ndarray) -> None:
+        x = np.asarray(x, dtype=float)
+        x = x - float(np.mean(x)) if x.size else x
+        n = x.size
+        self.n = n
+        nfft = 1 << int(math.ceil(math.log2(max(2 * n, 2))))
+        spec = np.fft.rfft(x, nfft)
+        # r[j] = sum_{t=0}^{n-1-j} x(t)*x(t+j)
+        self._r = np.fft.irfft(spec * np.conj(spec), nfft)[:n] if n else np.empty(0)
+        self._x = x
+        self._c2 = np.concatenate([[0.0], np.cumsum(x * x)])
+        self._dd = np.concatenate([[0.0], np.cumsum(np.diff(x) ** 2)])
+
+    def mean_sq(self, lags: np.ndarray) -> np.ndarray:
+        """(m,) mean squared difference at each lag, NaN where no pair of samples is."""
+        lags = np.asarray(lags, dtype=float)
+        n, x, c2, r, dd = self.n, self._x, self._c2, self._r, self._dd
+        out = np.full(lags.shape, np.nan)
+        cnt = np.floor(n - 1 - lags) + 1  # starts t with t + L <= n - 1
+        ok = (lags >= 0) & (cnt > 0)
+        lag, cnt = lags[ok], cnt[ok].astype(np.int64)
+        j = np.floor(lag).astype(np.int64)
+        f = lag - j
+        # f == 0: cnt = n - j, pairs (x(t), x(t+j)), S = sum x(t)^2 + sum x(t+j)^2 - 2 r[j].
+        # f > 0: cnt = n - 1 - j, so r[j] holds one pair too many (t = cnt), and r[j+1]
+        # holds exactly the cnt pairs (x(t), x(t+j+1)).
+        frac = f > 0
+        ab = r[j] - np.where(frac, x[np.minimum(cnt, n - 1)] * x[n - 1], 0.0)
+        s_b = c2[cnt] + (c2[np.minimum(j + cnt, n)] - c2[j]) - 2.0 * ab
+        j1 = np.minimum(j + 1, n - 1)
+        s_c = c2[cnt] + (c2[np.minimum(j1 + cnt, n)] - c2[j1]) - 2.0 * r[j1]
+        q = dd[np.minimum(j + cnt, n - 1)] - dd[j]
+        total = np.where(frac, (1.0 - f) * s_b + f * s_c - f * (1.0 - f) * q, s_b)
+        out[ok] = np.maximum(total, 0.0) / cnt
+        return out
+
+
+CASCADE = 4  # per refinement stage: the bracket shrinks and the multiples grow this much
 
 
 def refine_period(x: np.ndarray, *, period: float) -> float:
     """Sub-sample period: minimize the mean squared difference of x with itself shifted
-    by every available multiple of P, over ``P +- 1`` (golden section)."""
+    by every available multiple of P, over ``P +- 1`` (golden section).
 
-    def cost(p: float) -> float:
-        total = 0.0
-        m = 1
-        while (m + 1) * p <= x.size - 1 or m == 1:
-            a, b = _shifted(x, m * p)
-            if a.size == 0:
-                break
-            total += float(np.mean((a - b) ** 2))
-            m += 1
-        return total
+    The term of multiple m is unimodal in P only within ``P/(2m)`` of the true period,
+    so one search over ``+- 1`` is sound while every multiple is below ``P/2`` (logs of
+    up to ~P**2/2 samples). A longer log is refined in stages: all multiples below
+    ``P/(2h)`` over ``+- h``, then h shrinks and the multiples grow by ``CASCADE``
+    around the last estimate, until every multiple is in. Each cost is O(n/P) with
+    :class:`LagMismatch`, so the search is O(n log n) in all.
+    """
+    lm = LagMismatch(x)
+    n = x.size
+
+    def multiples(p: float, m_cap: int) -> np.ndarray:
+        # m = 1, 2, ... while (m + 1)*p still fits in the signal; m = 1 always.
+        m = np.arange(1, min(int((n - 1) / p) + 2, m_cap + 1), dtype=float)
+        return m[(m == 1) | ((m + 1) * p <= n - 1)]
+
+    def search(lo: float, hi: float, m_cap: int) -> float:
+        def cost(p: float) -> float:
+            vals = lm.mean_sq(multiples(p, m_cap) * p)
+            return float(np.sum(vals[np.isfinite(vals)]))
+
+        return golden_section(cost, lo, hi, iters=40)  # bracket shrinks to ~2e-8 samples
 
     lo, hi = max(period - 1.0, MIN_PERIOD), period + 1.0
-    if hi * 2 > x.size - 1:
-        hi = max((x.size - 1) / 2.0, lo)
-    return golden_section(cost, lo, hi, iters=40)  # bracket shrinks to ~2e-8 samples
+    if hi * 2 > n - 1:
+        hi = max((n - 1) / 2.0, lo)
+    m_all = int((n - 1) / lo) + 1  # at least as many multiples as any p in the bracket
+    m_cap = max(int(period / 2.0), 1)
+    if m_all <= m_cap:
+        return search(lo, hi, m_all)
+    p, h = search(lo, hi, m_cap), 1.0
+    while m_cap < m_all:
+        h, m_cap = h / CASCADE, m_cap * CASCADE
+        p = search(max(p - h, MIN_PERIOD), p + h, m_cap)
+    return p
 
 
 def find_window(
