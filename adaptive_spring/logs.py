@@ -5,36 +5,58 @@ fit uses are parsed (angle, torque, optional time and angular velocity); other c
 may hold anything. Units are SI: angle in rad, torque in N*m, time in s, angular
 velocity in rad/s.
 
-Column selection: an explicit name (``angle_col`` ...) must exist in the header;
-otherwise the first header name found in the candidate list of that quantity is used
-(case-insensitive, a unit suffix like ``angle [rad]`` or ``torque(Nm)`` ignored).
+Reading: only a regular file of at most ``LOG_MAX_BYTES`` is read (a FIFO, a device or
+a folder is refused without blocking, see :func:`adaptive_spring.io.read_bytes`). Its
+content must be UTF-8 text; a NUL byte or an invalid byte is refused naming its line and
+byte offset. A field longer than ``csv.field_size_limit()`` (128 KiB) is refused naming
+its line. Every used value must be finite and within ``MAX_ABS`` in magnitude, so that
+the fit's sums of squares cannot overflow.
+
+Column selection: an explicit name (``angle_col`` ...) must occur exactly once in the
+header; otherwise the header names found in the candidate list of that quantity are
+used (case-insensitive, a unit suffix like ``angle [rad]`` or ``torque(Nm)`` ignored).
+Two or more candidates for one quantity (``tau`` and ``torque``, ``t`` and ``time``)
+are refused, naming them: they may disagree (a test column scaled by two would double
+k), so the user picks one with the column option.
 
 Time base: a time column must be strictly increasing and uniform (each step within
 ``TIME_TOLERANCE`` of the median step); its median step is the sample period ``dt``.
 Without a time column, ``dt`` must be given, except for the authors' Gazebo format
 (header exactly ``Torque,Angle,Position``), which is 100 Hz by construction. When both
-a detected time column and ``dt`` are given, they must agree.
+a detected time column and ``dt`` are given, they must agree. ``dt`` lies in
+``[DT_MIN, DT_MAX]``.
 
 Torque sign: the default is the actuator torque, positive in the joint's positive
 direction (the authors' logs and this project's simulator). ``negate_torque`` flips a
 log written in the opposite convention.
 
-Every problem raises :class:`~adaptive_spring.errors.LogError` with a one-line message
-naming the file, column, line or value. Line numbers count from 1 for the header.
-Blank lines at the very end of the file are ignored; any other empty row is an error.
+Every problem raises :class:`~adaptive_spring.errors.LogError` (or
+:class:`~adaptive_spring.errors.InputError` for a file that cannot be read) with a
+one-line message naming the file, column, line or value. Line numbers count from 1 for
+the header. Blank lines at the very end of the file are ignored; any other empty row is
+an error.
+
+Speed: a plain file (no quotes, ASCII body, ``\n`` or ``\r\n`` line ends) is parsed by
+NumPy's C reader, about 1 s per million rows; anything else, and any file the fast reader
+refuses, goes through the exact row-by-row reader, which defines the semantics and every
+error message.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
 import re
+import warnings
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from adaptive_spring.errors import LogError
+from adaptive_spring.errors import LogError, clip
+from adaptive_spring.io import read_bytes
 
 ANGLE_NAMES = (
     "alpha", "angle", "knee_angle", "q_knee", "knee_q", "knee_pos", "knee_position",
@@ -53,6 +75,12 @@ VELOCITY_NAMES = (
 TIME_TOLERANCE = 0.01  # relative deviation of a time step from the median step
 GAZEBO_HEADER = ("Torque", "Angle", "Position")  # the authors' logs: no time column
 GAZEBO_DT = 0.01  # s, 100 Hz control and logging rate of the authors' Gazebo runs
+# 1 GiB: 10 million rows of a 10-column log (~100 bytes a row), 28 h at 100 Hz; a 2M-row
+# bench session is ~200 MB. Reading holds the bytes and the parsed columns (8 bytes per
+# value), so the bound keeps a log from exhausting memory.
+LOG_MAX_BYTES = 1 << 30
+MAX_ABS = 1e100  # |value| bound: squares summed over any log stay far below 1.8e308
+DT_MIN, DT_MAX = 1e-9, 1e6  # s: 1 GHz to 11.6 days per sample
 
 
 @dataclass(frozen=True)
@@ -93,11 +121,24 @@ class Log:
         return np.gradient(self.alpha, self.dt)
 
 
+# (role, option, candidates, required), in the order the columns are looked up.
+ROLES = (
+    ("angle", "--angle-col", ANGLE_NAMES, True),
+    ("torque", "--torque-col", TORQUE_NAMES, True),
+    ("time", "--time-col", TIME_NAMES, False),
+    ("velocity", "--velocity-col", VELOCITY_NAMES, False),
+)
+
+
 def _norm(name: str) -> str:
     """Header name for matching: lower case, no unit suffix, spaces as underscores."""
     s = name.strip().lower()
     s = re.sub(r"\s*[\[(].*?[\])]\s*$", "", s)  # "angle [rad]", "torque(Nm)"
     return re.sub(r"[\s\-]+", "_", s)
+
+
+def _names(header: list[str], idx: list[int]) -> str:
+    return ", ".join(repr(clip(header[i], 40)) for i in idx)
 
 
 def _pick(
@@ -110,27 +151,185 @@ def _pick(
     path: Path,
     option: str,
 ) -> int | None:
-    """Index of the column for ``role`` (explicit name, else first candidate found)."""
+    """Index of the column for ``role``: the explicit name, else the one candidate found.
+
+    Raises:
+      LogError: unknown or repeated explicit name; two or more candidates; none found
+        for a required role.
+    """
     if explicit is not None:
-        if explicit in header:
-            return header.index(explicit)
-        stripped = [h.strip() for h in header]
-        if explicit.strip() in stripped:
-            return stripped.index(explicit.strip())
-        raise LogError(
-            f"{path}: unknown {role} column {explicit!r} ({option}); "
-            f"columns are {', '.join(header)}"
-        )
+        hits = [i for i, h in enumerate(header) if h == explicit]
+        if not hits:
+            hits = [i for i, h in enumerate(header) if h.strip() == explicit.strip()]
+        if not hits:
+            raise LogError(
+                f"{path}: unknown {role} column {clip(explicit)!r} ({option}); "
+                f"columns are {clip(', '.join(header), 200)}"
+            )
+        if len(hits) > 1:
+            raise LogError(
+                f"{path}: {option} {clip(explicit)!r} names {len(hits)} columns (fields "
+                f"{', '.join(str(i + 1) for i in hits)}); rename them in the header"
+            )
+        return hits[0]
     normed = [_norm(h) for h in header]
-    for cand in candidates:
-        if cand in normed:
-            return normed.index(cand)
+    hits = [i for i, h in enumerate(normed) if h in candidates]
+    if len(hits) > 1:
+        raise LogError(
+            f"{path}: {len(hits)} {role} columns: {_names(header, hits)}; they may "
+            f"disagree, pick one with {option}"
+        )
+    if hits:
+        return hits[0]
     if required:
         raise LogError(
             f"{path}: no {role} column found (looked for {', '.join(candidates[:6])}, ...); "
-            f"columns are {', '.join(header)}; name it with {option}"
+            f"columns are {clip(', '.join(header), 200)}; name it with {option}"
         )
     return None
+
+
+def _decode(data: bytes, *, path: Path) -> str:
+    """UTF-8 text of a log (BOM dropped); NUL or invalid bytes refused by line."""
+    nul = data.find(b"\0")
+    if nul >= 0:
+        line = data.count(b"\n", 0, nul) + 1
+        raise LogError(f"{path}: line {line}: binary content (NUL byte at offset {nul})")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise LogError(
+            f"{path}: line {line}: not UTF-8 text (byte {data[e.start]:#04x} at offset "
+            f"{e.start})"
+        ) from None
+
+
+def _blank(row: list[str]) -> bool:
+    return not any(c.strip() for c in row)
+
+
+def _value_message(path: Path, line: int, v: float, name: str) -> str:
+    if not math.isfinite(v):
+        return f"{path}: line {line}: {v} in column {clip(name, 40)!r}"
+    return (
+        f"{path}: line {line}: value {v:.6g} in column {clip(name, 40)!r} is beyond "
+        f"+-{MAX_ABS:g} (wrong units?)"
+    )
+
+
+_TRAILING_BLANK = b"\r\n,\t "
+
+
+def _fast_columns(
+    raw: bytes, *, start: int, width: int, used: dict[str, int]
+) -> dict[str, np.ndarray] | None:
+    """The used columns of a plain body ``raw[start:]`` (see the module docstring), or
+    None where the exact reader must decide (anything unusual, or anything wrong).
+    Works on ``raw`` in place: no copy of the file's bytes."""
+    stop = len(raw)
+    while stop > start and raw[stop - 1] in _TRAILING_BLANK:
+        stop -= 1  # trailing blank lines (the last data line keeps its own ending)
+    if stop == start:
+        return None
+    buf = np.frombuffer(raw, dtype=np.uint8, count=stop - start, offset=start)
+    # Quotes, NUL, non-ASCII bytes, line ends other than \n or \r\n: the exact reader.
+    if (
+        raw.find(b'"', start, stop) >= 0
+        or raw.find(b"\0", start, stop) >= 0
+        or (
+            raw.find(b"\r", start, stop) >= 0
+            and raw.count(b"\r", start, stop) != raw.count(b"\r\n", start, stop)
+        )
+        or int(buf.max()) >= 0x80
+    ):
+        return None
+    ends = np.flatnonzero(buf == 10)
+    n_lines = ends.size + 1  # the last line has no \n (stripped above)
+    size = np.diff(ends, prepend=-1, append=buf.size)  # line lengths + 1 (the \n)
+    first = np.concatenate([[0], ends + 1])
+    if np.any((size == 1) | ((size == 2) & (buf[np.minimum(first, buf.size - 1)] == 13))):
+        return None  # a blank line inside the data: the exact reader names it
+    if int(size.max()) > csv.field_size_limit():
+        return None  # a long line may hold an oversized field: the exact reader says
+    cols = sorted(set(used.values()) | {width - 1})  # the last column: rows are wide enough
+    conv = None if width - 1 in used.values() else {width - 1: lambda s: 0.0}
+    src = io.BytesIO(raw)  # shares raw's buffer
+    src.seek(start)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # anything odd shows in the checks below
+            arr = np.loadtxt(
+                src, delimiter=",", usecols=cols, comments=None, quotechar=None, ndmin=2,
+                encoding="ascii", converters=conv, dtype=float, max_rows=n_lines,
+            )  # fmt: skip
+    except ValueError:
+        return None
+    if arr.shape[0] != n_lines or not np.all(np.abs(arr) <= MAX_ABS):
+        return None  # a blank line was skipped, or a value is out of range
+    return {role: np.ascontiguousarray(arr[:, cols.index(j)]) for role, j in used.items()}
+
+
+def _exact_columns(
+    text: str, *, path: Path, header: list[str], used: dict[str, int]
+) -> dict[str, np.ndarray]:
+    """The used columns, row by row: every problem named by its line."""
+    reader = csv.reader(io.StringIO(text, newline=""))
+    width = len(header)
+    data = {role: array("d") for role in used}
+    blank_line = None  # first blank row after the last data row seen so far
+    n = 0
+    try:
+        next(reader)  # the header
+        for row in reader:
+            line = reader.line_num
+            if _blank(row):
+                blank_line = blank_line or line
+                continue
+            if blank_line is not None:
+                raise LogError(f"{path}: line {blank_line}: empty row")
+            if len(row) < width:
+                raise LogError(f"{path}: line {line}: {len(row)} fields, the header has {width}")
+            for role, j in used.items():
+                cell = row[j].strip()
+                if not cell:
+                    raise LogError(
+                        f"{path}: line {line}: empty cell in column {clip(header[j], 40)!r}"
+                    )
+                try:
+                    v = float(cell)
+                except ValueError:
+                    raise LogError(
+                        f"{path}: line {line}: non-numeric value {clip(cell, 40)!r} in column "
+                        f"{clip(header[j], 40)!r}"
+                    ) from None
+                if not abs(v) <= MAX_ABS:
+                    raise LogError(_value_message(path, line, v, header[j]))
+                data[role].append(v)
+            n += 1
+    except csv.Error as e:
+        raise LogError(f"{path}: line {reader.line_num}: {e}") from None
+    if n == 0:
+        raise LogError(f"{path}: no data rows after the header")
+    return {role: np.frombuffer(v, dtype=float).copy() for role, v in data.items()}
+
+
+def _header(raw: bytes, *, eol: int, path: Path) -> list[str]:
+    """The header row: the first line (a file of blank lines is empty)."""
+    reader = csv.reader(io.StringIO(_decode(raw if eol < 0 else raw[:eol], path=path), newline=""))
+    try:
+        first = next(reader, None)
+        if first is None or _blank(first):
+            rest = csv.reader(io.StringIO(_decode(raw, path=path), newline=""))
+            if all(_blank(r) for r in rest):
+                raise LogError(f"{path}: empty file")
+            first = first or []
+    except csv.Error as e:
+        raise LogError(f"{path}: line {reader.line_num}: {e}") from None
+    header = [h.strip() for h in first]
+    if not any(header):
+        raise LogError(f"{path}: line 1: empty header")
+    return header
 
 
 def read_log(
@@ -153,99 +352,50 @@ def read_log(
       negate_torque: flip the torque sign (log in the opposite convention).
 
     Raises:
-      LogError: missing/empty file, unknown or missing column, non-numeric cell, NaN or
-        empty row, bad time column, or no way to know dt.
+      LogError: missing/empty file, unknown, missing or ambiguous column, non-numeric
+        cell, NaN or empty row, oversized field, bad time column, or no way to know dt.
+      InputError: not a regular file, larger than ``LOG_MAX_BYTES``, unreadable.
     """
     path = Path(path)
-    if dt is not None and not (math.isfinite(dt) and dt > 0):
-        raise LogError(f"--dt must be a positive number of seconds, got {dt}")
+    if dt is not None and not (math.isfinite(dt) and DT_MIN <= dt <= DT_MAX):
+        raise LogError(f"--dt must be a sample period in [{DT_MIN:g}, {DT_MAX:g}] s, got {dt}")
     if not path.exists():
         raise LogError(f"{path}: no such file")
-    if not path.is_file():
-        raise LogError(f"{path}: not a regular file")
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LogError(f"{path}: cannot read: {exc}") from None
-    rows = list(csv.reader(text.splitlines()))
-    while rows and not any(c.strip() for c in rows[-1]):
-        rows.pop()  # trailing blank lines
-    if not rows:
-        raise LogError(f"{path}: empty file")
-    header = [h.strip() for h in rows[0]]
-    if not any(header):
-        raise LogError(f"{path}: line 1: empty header")
-    body = rows[1:]
-    if not body:
-        raise LogError(f"{path}: no data rows after the header")
+    raw = read_bytes(path, what="log", max_bytes=LOG_MAX_BYTES)
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raw = raw[3:]
+    eol = raw.find(b"\n")
+    header = _header(raw, eol=eol, path=path)
 
-    i_angle = _pick(
-        header,
-        role="angle",
-        explicit=angle_col,
-        candidates=ANGLE_NAMES,
-        required=True,
-        path=path,
-        option="--angle-col",
-    )
-    i_torque = _pick(
-        header,
-        role="torque",
-        explicit=torque_col,
-        candidates=TORQUE_NAMES,
-        required=True,
-        path=path,
-        option="--torque-col",
-    )
-    i_time = _pick(
-        header,
-        role="time",
-        explicit=time_col,
-        candidates=TIME_NAMES,
-        required=False,
-        path=path,
-        option="--time-col",
-    )
-    i_vel = _pick(
-        header,
-        role="velocity",
-        explicit=velocity_col,
-        candidates=VELOCITY_NAMES,
-        required=False,
-        path=path,
-        option="--velocity-col",
-    )
-    if i_angle == i_torque:
-        raise LogError(f"{path}: angle and torque would both be column {header[i_angle]!r}")
-    used = {"angle": i_angle, "torque": i_torque}
-    if i_time is not None:
-        used["time"] = i_time
-    if i_vel is not None:
-        used["velocity"] = i_vel
+    picked = {
+        role: _pick(
+            header,
+            role=role,
+            explicit=explicit,
+            candidates=cands,
+            required=req,
+            path=path,
+            option=opt,
+        )
+        for (role, opt, cands, req), explicit in zip(
+            ROLES, (angle_col, torque_col, time_col, velocity_col), strict=True
+        )
+    }
+    if picked["angle"] == picked["torque"]:
+        raise LogError(
+            f"{path}: angle and torque would both be column {clip(header[picked['angle']])!r}"
+        )
+    used = {role: j for role, j in picked.items() if j is not None}
 
-    data = {role: np.empty(len(body)) for role in used}
-    width = len(header)
-    for r, row in enumerate(body):
-        line = r + 2
-        if not any(c.strip() for c in row):
-            raise LogError(f"{path}: line {line}: empty row")
-        if len(row) < width:
-            raise LogError(f"{path}: line {line}: {len(row)} fields, the header has {width}")
-        for role, j in used.items():
-            cell = row[j].strip()
-            if not cell:
-                raise LogError(f"{path}: line {line}: empty cell in column {header[j]!r}")
-            try:
-                v = float(cell)
-            except ValueError:
-                raise LogError(
-                    f"{path}: line {line}: non-numeric value {cell!r} in column {header[j]!r}"
-                ) from None
-            if not math.isfinite(v):
-                raise LogError(f"{path}: line {line}: {cell} in column {header[j]!r}")
-            data[role][r] = v
+    data = None
+    if eol >= 0 and b"\r" not in raw[: max(eol - 1, 0)]:
+        data = _fast_columns(raw, start=eol + 1, width=len(header), used=used)
+    if data is None:
+        data = _exact_columns(_decode(raw, path=path), path=path, header=header, used=used)
+    del raw
 
     t = data.get("time")
+    i_time = picked["time"]
     if t is not None:
         dt_log = _check_time(t, path=path, name=header[i_time])
         if dt is not None and abs(dt - dt_log) > TIME_TOLERANCE * dt_log:

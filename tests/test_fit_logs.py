@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from adaptive_spring.errors import LogError
 from adaptive_spring.fit import fit_spring
 from adaptive_spring.logs import read_log
 
@@ -85,7 +86,10 @@ def test_explicit_columns_units_and_negation(tmp_path: Path) -> None:
         ["time [s]", "Knee Angle (rad)", "effort", "q"],
         {"time [s]": t, "Knee Angle (rad)": a, "effort": tau, "q": a * 0},
     )
-    log = read_log(path)  # "Knee Angle (rad)" -> knee_angle, before the generic "q"
+    # "Knee Angle (rad)" (-> knee_angle) and "q" are both angle candidates: refused.
+    with pytest.raises(LogError, match=r"2 angle columns: 'Knee Angle \(rad\)', 'q'"):
+        read_log(path)
+    log = read_log(path, angle_col="Knee Angle (rad)")  # units ignored in "time [s]"
     assert log.columns["angle"] == "Knee Angle (rad)" and log.columns["time"] == "time [s]"
     log = read_log(path, angle_col="q", torque_col="effort", negate_torque=True)
     assert log.columns["angle"] == "q"
