@@ -478,34 +478,3 @@ def fit_model(
         note=note,
     )
 
-
-def fit_fixed_k(
-    *,
-    alpha: np.ndarray,
-    tau: np.ndarray,
-    dt: float,
-    k: float,
-    K: float = K_JOULE,
-    ref_range: tuple[float, float] | None = None,
-) -> SpringFit:
-    """Joule-optimal alpha0 for a given stiffness ``k`` (a spring already built):
-    ``alpha0 = mean(alpha) + mean(tau)/k`` (clamped to ``ref_range``: exact, the energy
-    is a convex quadratic in alpha0)."""
-    return fit_model(
-        alpha=alpha, tau=tau, dt=dt, model=EnergyModel(K=K), k=k, ref_range=ref_range
-    ).fit
-
-
-def fit_bounded(
-    *,
-    alpha: np.ndarray,
-    tau: np.ndarray,
-    dt: float,
-    K: float = K_JOULE,
-    k_max: float | None = None,
-    ref_range: tuple[float, float] | None = None,
-) -> FitOutcome:
-    """Exact Joule optimum over ``k in [0, k_max]``, ``alpha0 in ref_range``."""
-    return fit_model(
-        alpha=alpha, tau=tau, dt=dt, model=EnergyModel(K=K), k_max=k_max, ref_range=ref_range
-    )

@@ -379,11 +379,3 @@ def find_window(
         mismatch=float(inside.max()) if inside.size else float("nan"),
     )
 
-
-def estimate_period(alpha: np.ndarray, *, dt: float) -> float | None:
-    """Period of the steady motion in s, or None when none is found (for reporting with
-    an explicit window)."""
-    try:
-        return find_window(alpha, dt=dt).period_s
-    except (LogError, FitError):
-        return None
