@@ -18,6 +18,7 @@ feasible answer, possibly no spring (``k = 0``, ``alpha0`` NaN).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import partial
 
 import numpy as np
 
@@ -404,28 +405,11 @@ def fit_model(
             alpha=alpha, u=u, k_fixed=k, k_max=k_max, ref_range=ref_range
         )
     else:
-        k_unc, c_unc = _numeric_noregen(
-            alpha=alpha,
-            tau=tau,
-            omega=omega,
-            Kq=Kq,
-            k_fixed=None,
-            k_lo=-np.inf,
-            k_max=None,
-            ref_range=None,
-            k_start=cf.k,
-        )
+        solve = partial(_numeric_noregen, alpha=alpha, tau=tau, omega=omega, Kq=Kq)
+        k_unc, c_unc = solve(k_fixed=None, k_lo=-np.inf, k_max=None, ref_range=None, k_start=cf.k)
         a0_unc = c_unc / k_unc if k_unc != 0 else float("nan")
-        k_opt, c_opt = _numeric_noregen(
-            alpha=alpha,
-            tau=tau,
-            omega=omega,
-            Kq=Kq,
-            k_fixed=k,
-            k_lo=0.0,
-            k_max=k_max,
-            ref_range=ref_range,
-            k_start=max(k_unc, 0.0),
+        k_opt, c_opt = solve(
+            k_fixed=k, k_lo=0.0, k_max=k_max, ref_range=ref_range, k_start=max(k_unc, 0.0)
         )
         active, note = (), ""
         scale = float(np.std(tau)) / float(np.std(alpha))
@@ -477,4 +461,3 @@ def fit_model(
         closed_form=closed,
         note=note,
     )
-

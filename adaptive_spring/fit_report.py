@@ -35,6 +35,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -291,32 +292,26 @@ def fit_file(
     ref_range: tuple[float, float] | None = None,
     with_log: str | Path | None = None,
     with_window: str | None = None,
-    angle_col: str | None = None,
-    torque_col: str | None = None,
-    time_col: str | None = None,
-    velocity_col: str | None = None,
-    dt: float | None = None,
-    negate_torque: bool = False,
+    **read_options: Any,
 ) -> FitRun:
     """Read a log, fit the spring and report it: ``aspring fit`` without the printing.
 
     Args: window, with_window: ``"START:END"`` or None (whole steady cycles); model:
     :func:`energy_model` (default Joule, K = 2.2); k, k_max, ref_range: the variants of
     :func:`adaptive_spring.fit.fit_model`; with_log: a log recorded with the spring
-    installed (its measured energy is added to the report); the column options, dt and
-    negate_torque: :func:`adaptive_spring.logs.read_log`, for both logs.
+    installed (its measured energy is added to the report); read_options: the keyword
+    arguments of :func:`adaptive_spring.logs.read_log` (columns, dt, negate_torque),
+    for both logs.
     """
     if with_window is not None and with_log is None:
         raise ConfigError("--with-window needs --with LOG2")
     model = model or EnergyModel()
-    read = dict(angle_col=angle_col, torque_col=torque_col, time_col=time_col,
-                velocity_col=velocity_col, dt=dt, negate_torque=negate_torque)  # fmt: skip
-    log = read_log(path, **read)
+    log = read_log(path, **read_options)
     out, info = fit_log(log=log, window=window, model=model, k=k, k_max=k_max,
                         ref_range=ref_range)  # fmt: skip
     log2 = w_info = None
     if with_log is not None:
-        log2 = read_log(with_log, **read)
+        log2 = read_log(with_log, **read_options)
         w_info = measured_with(log2=log2, window=with_window, model=model)
     with no_overflow(str(log.path)):
         r = report(log=log, out=out, info=info, with_info=w_info)
