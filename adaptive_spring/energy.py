@@ -17,6 +17,7 @@ term does not depend on the spring and the optimum is the Joule optimum with
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -73,6 +74,15 @@ class MotorConstants:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"motor constant {name} must be a positive number, got {v}")
+        try:
+            ck = self.R / (self.Kt * self.G) ** 2
+        except (ZeroDivisionError, OverflowError):
+            ck = float("inf")
+        if not (math.isfinite(ck) and ck > 0):
+            raise ConfigError(
+                f"motor constants R = {self.R:g}, Kt = {self.Kt:g}, G = {self.G:g} give "
+                f"R/(Kt*G)^2 = {ck:g} W/(N*m)^2, not a positive finite number"
+            )
 
     @property
     def copper_K(self) -> float:

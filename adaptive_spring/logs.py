@@ -398,6 +398,11 @@ def read_log(
     i_time = picked["time"]
     if t is not None:
         dt_log = _check_time(t, path=path, name=header[i_time])
+        if not DT_MIN <= dt_log <= DT_MAX:
+            raise LogError(
+                f"{path}: column {clip(header[i_time], 40)!r}: time step {dt_log:.6g} s "
+                f"outside [{DT_MIN:g}, {DT_MAX:g}] s"
+            )
         if dt is not None and abs(dt - dt_log) > TIME_TOLERANCE * dt_log:
             raise LogError(
                 f"{path}: --dt {dt} s disagrees with column {header[i_time]!r} "

@@ -168,3 +168,198 @@ def test_subprocess_error_has_no_traceback(tmp_path: Path) -> None:
 def test_window_forms(capsys, window: str) -> None:
     rc, out, err = run(capsys, GOOD, "--window", window, "--json")
     assert rc == 0, err
+
+
+# --- Generated table: files that are not logs, oversized fields, ambiguous columns,
+# non-finite and overflowing numbers. Each case is (args builder, needle); every one
+# must give one `error:` line, exit 2, no traceback and no RuntimeWarning.
+
+NUMERIC_OPTIONS = {
+    "--dt": "--dt must be a sample period",
+    "--k": "--k must be a stiffness >= 0",
+    "--k-max": "--k-max must be a positive stiffness",
+    "--K": "--K must be a positive finite number",
+    "--resistance": "--resistance (motor constant R) must be a positive finite",
+    "--torque-constant": "--torque-constant (motor constant Kt) must be a positive finite",
+    "--gear-ratio": "--gear-ratio (motor constant G) must be a positive finite",
+}
+
+
+def _log_text(cols: dict[str, np.ndarray]) -> str:
+    rows = [",".join(cols)] + [
+        ",".join(f"{v[i]:.10g}" for v in cols.values()) for i in range(len(cols["t"]))
+    ]
+    return "\n".join(rows) + "\n"
+
+
+def _motion(n: int = 600) -> dict[str, np.ndarray]:
+    i = np.arange(n)
+    alpha = -0.7 + 0.2 * np.sin(2 * np.pi * i / 100)
+    return {"t": 0.01 * i, "alpha": alpha, "tau": -9 * (alpha + 2.2)}
+
+
+def _with_cols(tmp: Path, name: str, **extra: np.ndarray) -> Path:
+    return _w(tmp / name, _log_text({**_motion(), **extra}))
+
+
+def _big_field(tmp: Path, name: str, line: int, *, col: int) -> Path:
+    rows = _log_text({**_motion(), "note": np.zeros(600)}).splitlines()
+    cells = rows[line - 1].split(",")
+    cells[col] = "9" * 200_000
+    rows[line - 1] = ",".join(cells)
+    return _w(tmp / name, "\n".join(rows) + "\n")
+
+
+def _fifo(tmp: Path) -> Path:
+    import os
+
+    path = tmp / "fifo.csv"
+    os.mkfifo(path)
+    return path
+
+
+def _bytes(tmp: Path, name: str, data: bytes) -> Path:
+    (tmp / name).write_bytes(data)
+    return tmp / name
+
+
+def generated_cases() -> dict[str, tuple]:
+    """name -> (function of tmp giving the args, needle)."""
+    m = _motion()
+    cases: dict[str, tuple] = {
+        "oversized field, unused column": (
+            lambda t: [_big_field(t, "big.csv", 40, col=3)],
+            "line 40: field larger than field limit",
+        ),
+        "oversized field, used column": (
+            lambda t: [_big_field(t, "bigu.csv", 7, col=1)],
+            "line 7: field larger than field limit",
+        ),
+        "oversized field in --with": (
+            lambda t: [GOOD, "--with", _big_field(t, "bigw.csv", 12, col=3)],
+            "bigw.csv: line 12: field larger than field limit",
+        ),
+        "tau and torque": (
+            lambda t: [_with_cols(t, "tt.csv", torque=m["tau"])],
+            "2 torque columns: 'tau', 'torque'; they may disagree, pick one with --torque-col",
+        ),
+        "test column scaled by two": (
+            lambda t: [_with_cols(t, "x2.csv", tau_motor=2 * m["tau"])],
+            "2 torque columns: 'tau', 'tau_motor'",
+        ),
+        "t and time": (lambda t: [_with_cols(t, "tm.csv", time=m["t"])], "2 time columns"),
+        "two angle columns": (
+            lambda t: [_with_cols(t, "aa.csv", knee_angle=m["alpha"])],
+            "2 angle columns: 'alpha', 'knee_angle'",
+        ),
+        "two velocity columns": (
+            lambda t: [_with_cols(t, "vv.csv", omega=m["t"], alpha_dot=m["t"])],
+            "2 velocity columns: 'omega', 'alpha_dot'",
+        ),
+        "ambiguous --with log": (
+            lambda t: [GOOD, "--with", _with_cols(t, "wa.csv", torque=m["tau"])],
+            "wa.csv: 2 torque columns",
+        ),
+        "repeated explicit name": (
+            lambda t: [_w(t / "rep.csv", "t,alpha,tau,tau\n0,1,2,3\n"), "--torque-col", "tau"],
+            "--torque-col 'tau' names 2 columns (fields 3, 4)",
+        ),
+        "a FIFO": (lambda t: [_fifo(t)], "log is not a regular file"),
+        "/dev/zero": (lambda t: ["/dev/zero"], "log is not a regular file"),
+        "a folder": (lambda t: [t], "log is not a regular file"),
+        "a FIFO as --with": (lambda t: [GOOD, "--with", _fifo(t)], "log is not a regular file"),
+        "NUL byte": (
+            lambda t: [_bytes(t, "nul.csv", b"t,alpha,tau\n0,1,2\n0.01,\x00,2\n")],
+            "line 3: binary content (NUL byte at offset 23)",
+        ),
+        "not UTF-8": (
+            lambda t: [_bytes(t, "l1.csv", b"t,alpha,tau\n0,1,2\n0.01,\xff1,2\n")],
+            "line 3: not UTF-8 text (byte 0xff at offset 23)",
+        ),
+        "not UTF-8 header": (
+            lambda t: [_bytes(t, "l1h.csv", b"t,\xe9,tau\n0,1,2\n")],
+            "line 1: not UTF-8 text",
+        ),
+        "value beyond 1e100": (
+            lambda t: [edit(t / "huge.csv", sim_csv(t / "h0.csv"), 30, "0.28,1e200,1.0")],
+            "line 30: value 1e+200 in column 'alpha' is beyond +-1e+100",
+        ),
+        "time step below 1 ns": (
+            lambda t: [_w(t / "ns.csv", _log_text({**_motion(), "t": 1e-12 * np.arange(600)}))],
+            "time step 1e-12 s outside",
+        ),
+        "dt too large": ([GOOD, "--dt", "1e308"], "--dt must be a sample period in"),
+        "overflowing energy (--K)": ([GOOD, "--K", "1e307"], "numeric overflow"),
+        "overflowing energy (values and --K)": (
+            lambda t: [
+                _w(
+                    t / "big.csv",
+                    "alpha,tau\n"
+                    + "".join(
+                        f"{0.5 * np.sin(i / 5):.6g},{1e100 * np.cos(i / 5):.6g}\n"
+                        for i in range(300)
+                    ),
+                ),
+                "--dt",
+                "0.01",
+                "--K",
+                "1e200",
+            ],
+            "numeric overflow",
+        ),
+        "motor constants overflow": (
+            [
+                GOOD,
+                "--model",
+                "electrical",
+                "--torque-constant",
+                "1e-200",
+                "--gear-ratio",
+                "1e-200",
+            ],
+            "not a positive finite number",
+        ),
+        "ref-range nan": ([GOOD, "--ref-range", "nan:1"], "need finite A <= B"),
+        "ref-range inf": ([GOOD, "--ref-range", "0:inf"], "need finite A <= B"),
+    }
+    for opt, needle in NUMERIC_OPTIONS.items():
+        for bad in ("nan", "inf", "-inf"):
+            extra = ["--model", "electrical"] if opt in ("--resistance", "--torque-constant",
+                                                          "--gear-ratio") else []  # fmt: skip
+            cases[f"{opt} {bad}"] = ([GOOD, *extra, opt, bad], needle)
+    return cases
+
+
+GENERATED = generated_cases()
+
+
+@pytest.mark.parametrize("name", list(GENERATED))
+def test_generated_bad_input_is_one_line(name: str, tmp_path: Path, capsys) -> None:
+    import warnings
+
+    build, needle = GENERATED[name]
+    args = build(tmp_path) if callable(build) else build
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rc, out, err = run(capsys, *args)
+    lines = err.strip().splitlines()
+    assert rc == 2 and out == "", (rc, out[:200], err)
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    assert needle in lines[0], lines[0]
+    assert "Traceback" not in err
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], caught
+
+
+def test_scaled_test_column_picked_by_option_says_which(tmp_path: Path, capsys) -> None:
+    # The doubled column doubles k, but only when the user names it.
+    m = _motion()
+    path = _with_cols(tmp_path, "x2.csv", tau_motor=2 * m["tau"])
+    ks = {}
+    for col in ("tau", "tau_motor"):
+        rc, out, err = run(capsys, path, "--torque-col", col, "--json")
+        assert rc == 0, err
+        r = __import__("json").loads(out)
+        assert r["columns"]["torque"] == col
+        ks[col] = r["k"]
+    assert ks["tau"] == pytest.approx(9.0, rel=1e-9)
+    assert ks["tau_motor"] == pytest.approx(18.0, rel=1e-9)
