@@ -91,12 +91,8 @@ def fit(
         ),
         with_log=with_log,
         with_window=with_window,
-        angle_col=angle_col,
-        torque_col=torque_col,
-        time_col=time_col,
-        velocity_col=velocity_col,
-        dt=dt,
-        negate_torque=negate_torque,
+        angle_col=angle_col, torque_col=torque_col, time_col=time_col,
+        velocity_col=velocity_col, dt=dt, negate_torque=negate_torque,
     )  # fmt: skip
     if plot is not None:
         fit_report.plot_fit(log=run.log, r=run.report, path=plot)

@@ -200,8 +200,7 @@ def _decode(data: bytes, *, path: Path) -> str:
     except UnicodeDecodeError as e:
         line = data.count(b"\n", 0, e.start) + 1
         raise LogError(
-            f"{path}: line {line}: not UTF-8 text (byte {data[e.start]:#04x} at offset "
-            f"{e.start})"
+            f"{path}: line {line}: not UTF-8 text (byte {data[e.start]:#04x} at offset {e.start})"
         ) from None
 
 
@@ -367,20 +366,12 @@ def read_log(
     eol = raw.find(b"\n")
     header = _header(raw, eol=eol, path=path)
 
+    explicit = (angle_col, torque_col, time_col, velocity_col)
     picked = {
-        role: _pick(
-            header,
-            role=role,
-            explicit=explicit,
-            candidates=cands,
-            required=req,
-            path=path,
-            option=opt,
-        )
-        for (role, opt, cands, req), explicit in zip(
-            ROLES, (angle_col, torque_col, time_col, velocity_col), strict=True
-        )
-    }
+        role: _pick(header, role=role, explicit=name, candidates=cands, required=req,
+                    path=path, option=opt)
+        for (role, opt, cands, req), name in zip(ROLES, explicit, strict=True)
+    }  # fmt: skip
     if picked["angle"] == picked["torque"]:
         raise LogError(
             f"{path}: angle and torque would both be column {clip(header[picked['angle']])!r}"

@@ -28,10 +28,15 @@ Method, in samples (``P`` may be fractional; signals are linearly interpolated):
 3. Period, fine: on the later half of the steady part (where a slowly decaying lag,
    which mimics a longer period, is smallest), ``sum_m mean((x(t) - x(t+m*P))**2)``
    over all available multiples ``m`` is minimized by golden-section search in
-   ``P +- 1``. Steps 2-3 are done twice, then step 2 once more with the final period.
+   ``P +- 1`` (in stages when there are more than ``P/2`` multiples, see
+   :func:`refine_period`). Steps 2-3 are done twice, then step 2 once more with the
+   final period.
 4. Window: from the first steady sample, ``floor(len/P)`` whole cycles; ``end = start +
    round(n_cycles*P)`` (so the window is whole cycles to half a sample). Fewer than
    ``min_cycles`` (2) raises :class:`~adaptive_spring.errors.LogError`.
+
+Cost: O(n log n) in the log's length n. The FFTs of steps 1 and 3 dominate; a
+mismatch at any fractional lag is O(1) after them (:class:`LagMismatch`).
 
 Nothing here depends on a particular log: there are no fixed sample counts, and every
 tolerance is relative to the log's own amplitude or repeatability.
@@ -378,4 +383,3 @@ def find_window(
         steady_end=s1,
         mismatch=float(inside.max()) if inside.size else float("nan"),
     )
-
