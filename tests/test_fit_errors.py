@@ -218,6 +218,14 @@ def _fifo(tmp: Path) -> Path:
     return path
 
 
+def _sparse(tmp: Path, size: int) -> Path:
+    path = tmp / "huge.csv"
+    with open(path, "wb") as f:
+        f.write(b"t,alpha,tau\n")
+        f.truncate(size)  # a hole: no disk used, and the reader never reads it
+    return path
+
+
 def _bytes(tmp: Path, name: str, data: bytes) -> Path:
     (tmp / name).write_bytes(data)
     return tmp / name
@@ -265,6 +273,10 @@ def generated_cases() -> dict[str, tuple]:
             "--torque-col 'tau' names 2 columns (fields 3, 4)",
         ),
         "a FIFO": (lambda t: [_fifo(t)], "log is not a regular file"),
+        "larger than 1 GiB (sparse)": (
+            lambda t: [_sparse(t, (1 << 30) + 1)],
+            "log is 1073741825 bytes, more than the 1073741824-byte limit",
+        ),
         "/dev/zero": (lambda t: ["/dev/zero"], "log is not a regular file"),
         "a folder": (lambda t: [t], "log is not a regular file"),
         "a FIFO as --with": (lambda t: [GOOD, "--with", _fifo(t)], "log is not a regular file"),
