@@ -24,15 +24,17 @@ def fit(
     log: Annotated[Path, typer.Argument(help="log CSV (header line, one row per sample)")],
     window: Annotated[
         str | None,
-        typer.Option(help="sample window START:END (END excluded) [auto: whole steady cycles]"),
+        typer.Option(help="sample window START:END (END excluded) \\[auto: whole steady cycles]"),
     ] = None,
-    angle_col: Annotated[str | None, typer.Option(help="angle column, rad [auto]")] = None,
-    torque_col: Annotated[str | None, typer.Option(help="motor torque column, N*m [auto]")] = None,
-    time_col: Annotated[str | None, typer.Option(help="time column, s [auto]")] = None,
+    angle_col: Annotated[str | None, typer.Option(help="angle column, rad \\[auto]")] = None,
+    torque_col: Annotated[
+        str | None, typer.Option(help="motor torque column, N*m \\[auto]")
+    ] = None,
+    time_col: Annotated[str | None, typer.Option(help="time column, s \\[auto]")] = None,
     velocity_col: Annotated[
         str | None,
         typer.Option(
-            help="angular velocity column, rad/s (electrical model) [auto, else d(alpha)/dt]"
+            help="angular velocity column, rad/s (electrical model) \\[auto, else d(alpha)/dt]"
         ),
     ] = None,
     dt: Annotated[
@@ -69,7 +71,7 @@ def fit(
         typer.Option("--with", help="log recorded with the spring installed: measured energy"),
     ] = None,
     with_window: Annotated[
-        str | None, typer.Option(help="window START:END of the --with log [auto]")
+        str | None, typer.Option(help="window START:END of the --with log \\[auto]")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     plot: Annotated[
