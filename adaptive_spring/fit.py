@@ -18,6 +18,7 @@ feasible answer, possibly no spring (``k = 0``, ``alpha0`` NaN).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import partial
 
 import numpy as np
 
@@ -404,28 +405,11 @@ def fit_model(
             alpha=alpha, u=u, k_fixed=k, k_max=k_max, ref_range=ref_range
         )
     else:
-        k_unc, c_unc = _numeric_noregen(
-            alpha=alpha,
-            tau=tau,
-            omega=omega,
-            Kq=Kq,
-            k_fixed=None,
-            k_lo=-np.inf,
-            k_max=None,
-            ref_range=None,
-            k_start=cf.k,
-        )
+        solve = partial(_numeric_noregen, alpha=alpha, tau=tau, omega=omega, Kq=Kq)
+        k_unc, c_unc = solve(k_fixed=None, k_lo=-np.inf, k_max=None, ref_range=None, k_start=cf.k)
         a0_unc = c_unc / k_unc if k_unc != 0 else float("nan")
-        k_opt, c_opt = _numeric_noregen(
-            alpha=alpha,
-            tau=tau,
-            omega=omega,
-            Kq=Kq,
-            k_fixed=k,
-            k_lo=0.0,
-            k_max=k_max,
-            ref_range=ref_range,
-            k_start=max(k_unc, 0.0),
+        k_opt, c_opt = solve(
+            k_fixed=k, k_lo=0.0, k_max=k_max, ref_range=ref_range, k_start=max(k_unc, 0.0)
         )
         active, note = (), ""
         scale = float(np.std(tau)) / float(np.std(alpha))
@@ -476,36 +460,4 @@ def fit_model(
         active=tuple(active),
         closed_form=closed,
         note=note,
-    )
-
-
-def fit_fixed_k(
-    *,
-    alpha: np.ndarray,
-    tau: np.ndarray,
-    dt: float,
-    k: float,
-    K: float = K_JOULE,
-    ref_range: tuple[float, float] | None = None,
-) -> SpringFit:
-    """Joule-optimal alpha0 for a given stiffness ``k`` (a spring already built):
-    ``alpha0 = mean(alpha) + mean(tau)/k`` (clamped to ``ref_range``: exact, the energy
-    is a convex quadratic in alpha0)."""
-    return fit_model(
-        alpha=alpha, tau=tau, dt=dt, model=EnergyModel(K=K), k=k, ref_range=ref_range
-    ).fit
-
-
-def fit_bounded(
-    *,
-    alpha: np.ndarray,
-    tau: np.ndarray,
-    dt: float,
-    K: float = K_JOULE,
-    k_max: float | None = None,
-    ref_range: tuple[float, float] | None = None,
-) -> FitOutcome:
-    """Exact Joule optimum over ``k in [0, k_max]``, ``alpha0 in ref_range``."""
-    return fit_model(
-        alpha=alpha, tau=tau, dt=dt, model=EnergyModel(K=K), k_max=k_max, ref_range=ref_range
     )
