@@ -20,13 +20,34 @@ Semantics of a run (all SI units, radians):
 Torque sign: positive in the joint's positive direction. Knee angle ``alpha``: the
 authors' convention, 0 at a knee bend of 2.73 rad, negative extends the leg. The knee
 spring torque is ``tau_spring = -k*(alpha - ref)``, MuJoCo's ``qfrc_spring``.
+
+Two paths run the same physics. ``run`` is the plain reference loop (one ``Stepper``,
+also used in real time by the bench). ``run_batch`` is the fast path: it hands the
+open-loop control sequence to ``mujoco.rollout`` in chunks of at most ``CHUNK_STEPS``
+physics steps, carrying the MuJoCo state (``mjSTATE_FULLPHYSICS`` and the solver's
+``qacc_warmstart``) from one chunk to the next in the run's own ``MjData``, and keeps
+only the sensor values at the sample instants. Its logs are bit-identical to
+``run``'s; its memory grows with the logged samples, not with the physics steps, and
+it checks between chunks whether a stop was requested (``STOP``, or the batch's
+``cancel`` event), so a run of any timestep stops within one chunk.
+
+MuJoCo's warnings (e.g. "Nan, Inf or huge value in QACC") are never printed and no
+``MUJOCO_LOG.TXT`` is written: importing this module routes them through
+``mujoco.set_mju_user_warning`` to the run that raised them (by thread), where the
+first one becomes part of the run's one-line failure reason. A run stops at its first
+warning; its log is NaN from then on (the fast path: from the start of that chunk).
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
-from dataclasses import asdict, dataclass, field
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
 
 import mujoco
 import numpy as np
@@ -62,6 +83,14 @@ SENSOR_COLUMNS = {
 COLUMN_INDEX = {c: i for i, c in enumerate(LOG_COLUMNS)}  # name -> position in a tick() row
 _SENSOR_IDX = np.array([COLUMN_INDEX[c] for c in SENSOR_COLUMNS])
 _COL = COLUMN_INDEX
+
+CHUNK_STEPS = 1 << 15  # physics steps per rollout call (~0.1 s, ~2.5 MB of buffers)
+
+STOP = threading.Event()  # set (e.g. by a signal handler) to stop every run at its next chunk
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped early because a stop was requested (``STOP`` or a cancel event)."""
 
 
 def _sensor_adr(stand: Stand) -> np.ndarray:
@@ -142,6 +171,7 @@ class Scenario:
         return asdict(self)
 
 
+
 @dataclass
 class RunResult:
     """A logged run and its energy over whole cycles.
@@ -149,7 +179,8 @@ class RunResult:
     log: column name -> (n,) array, columns ``LOG_COLUMNS``. window: (start, end)
     sample indices of the whole-cycle energy window, end excluded. E: Joule energy
     over the window, J. P: mean power over the window, W. k, ref: the knee spring
-    (N*m/rad, rad). status: "ok" or "failed"; reason says why a run failed.
+    (N*m/rad, rad). status: "ok" or "failed"; reason says why a run failed (one line).
+    wall_s: wall time of the run, s.
     """
 
     scenario: Scenario
@@ -163,7 +194,6 @@ class RunResult:
     status: str = "ok"
     reason: str = ""
     wall_s: float = 0.0
-    extra: dict = field(default_factory=dict)
 
     @property
     def dt(self) -> float:
@@ -213,6 +243,53 @@ def conventions(s: Scenario) -> dict:
     }
 
 
+
+# -- MuJoCo's warnings ------------------------------------------------------------------
+class _Warnings:
+    """MuJoCo warning messages raised on one thread while it ran one run."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.first = ""
+
+    def add(self, msg: str) -> None:
+        if not self.count:
+            self.first = " ".join(str(msg).split())[:200]
+        self.count += 1
+
+
+_tls = threading.local()
+UNCLAIMED_WARNINGS: deque[str] = deque(maxlen=16)  # raised outside a run (e.g. the bench)
+
+
+def _on_mujoco_warning(msg: str) -> None:
+    sink = getattr(_tls, "warnings", None)
+    if sink is not None:
+        sink.add(msg)
+    else:
+        UNCLAIMED_WARNINGS.append(" ".join(str(msg).split())[:200])
+
+
+# Replaces MuJoCo's default handler, which prints each warning and appends it to
+# MUJOCO_LOG.TXT in the current folder.
+mujoco.set_mju_user_warning(_on_mujoco_warning)
+
+
+@contextmanager
+def _capture_warnings() -> Iterator[_Warnings]:
+    prev = getattr(_tls, "warnings", None)
+    _tls.warnings = sink = _Warnings()
+    try:
+        yield sink
+    finally:
+        _tls.warnings = prev
+
+
+def _warned(data: mujoco.MjData) -> bool:
+    return any(w.number > 0 for w in data.warning)
+
+
+# -- the two simulation paths -----------------------------------------------------------
 def configure(stand: Stand, scenario: Scenario, *, k: float, ref: float) -> None:
     """Apply a scenario's mass, numerics and a spring to the stand, without recompiling."""
     scenario.validate()
@@ -243,6 +320,41 @@ def reset(stand: Stand, scenario: Scenario, t0: float) -> None:
     mujoco.mj_forward(m, d)
 
 
+def log_rows(
+    stand: Stand,
+    sensordata: np.ndarray,
+    *,
+    t: np.ndarray | float,
+    h_ref: np.ndarray | float,
+    alpha_ref: np.ndarray | float,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Log rows from sensor values and references: the one place that assembles them.
+
+    Args:
+      sensordata: (n, nsensordata) MuJoCo sensor values at the sample instants.
+      t, h_ref, alpha_ref: (n,) or scalars: time (s), base-height and knee references.
+      out: (n, len(LOG_COLUMNS)) array to fill, or None.
+
+    Returns:
+      (n, len(LOG_COLUMNS)) rows ordered as ``LOG_COLUMNS``. ``tau_spring`` is the
+      stand's current spring at the logged angle, ``-k*(alpha - ref)``, with the same
+      arithmetic as MuJoCo's ``qfrc_spring``.
+    """
+    rows = np.empty((sensordata.shape[0], len(LOG_COLUMNS))) if out is None else out
+    rows[:, _SENSOR_IDX] = sensordata[:, _sensor_adr(stand)]
+    rows[:, _COL["t"]] = t
+    rows[:, _COL["h_ref"]] = h_ref
+    rows[:, _COL["alpha_ref"]] = alpha_ref
+    k, ref = stand.spring
+    rows[:, _COL["tau_spring"]] = -k * (rows[:, _COL["alpha"]] - ref)
+    return rows
+
+
+def _log(rows: np.ndarray) -> dict[str, np.ndarray]:
+    return {name: np.ascontiguousarray(rows[:, i]) for i, name in enumerate(LOG_COLUMNS)}
+
+
 class Stepper:
     """Advance the stand one control tick at a time, for real-time use (bench sim).
 
@@ -260,7 +372,6 @@ class Stepper:
         self.n_warm = round(scenario.warmup * scenario.control_rate)
         self.tick_index = 0  # ticks since t = -warmup
         self._block_start = -1
-        self._adr = _sensor_adr(stand)
         reset(stand, scenario, self.time)
 
     @property
@@ -300,32 +411,46 @@ class Stepper:
         d.ctrl[:] = ctrl
         mujoco.mj_forward(m, d)  # sensors at t_i with the new reference
         row = np.empty(len(LOG_COLUMNS)) if out is None else out
-        row[_SENSOR_IDX] = d.sensordata[self._adr]
-        row[_COL["t"]] = self.time
-        row[_COL["h_ref"]] = h_ref
-        row[_COL["alpha_ref"]] = alpha_ref
-        row[_COL["tau_spring"]] = d.qfrc_spring[st.knee_dof]
+        log_rows(st, d.sensordata[None], t=self.time, h_ref=h_ref, alpha_ref=alpha_ref,
+                 out=row[None])  # fmt: skip
         mujoco.mj_step(m, d, self.scenario.steps_per_tick)
         self.tick_index += 1
         return row
 
 
-def run(stand: Stand, scenario: Scenario, *, k: float = 0.0, ref: float = 0.0) -> RunResult:
+def _check_stop(cancel: threading.Event | None) -> None:
+    if STOP.is_set() or (cancel is not None and cancel.is_set()):
+        raise Interrupted("run stopped")
+
+
+def run(
+    stand: Stand, scenario: Scenario, *, k: float = 0.0, ref: float = 0.0,
+    cancel: threading.Event | None = None,
+) -> RunResult:  # fmt: skip
     """Simulate one scenario with a knee spring (k = 0: none) and log it.
 
     This is the plain reference loop (one ``Stepper``); ``run_batch`` is the fast path
     and gives bit-identical logs. A diverged run has status "failed" and E = P = nan.
-    Raises ConfigError for a non-physical scenario.
+    Raises ConfigError for a non-physical scenario, Interrupted when a stop is
+    requested (checked every tick).
     """
     wall = time.perf_counter()
-    stepper = Stepper(stand, scenario, k=k, ref=ref)
-    stepper.advance(stepper.n_warm)
-    n_log = round(scenario.duration * scenario.control_rate)
-    rows = np.empty((n_log, len(LOG_COLUMNS)))
-    for j in range(n_log):
-        stepper.tick(rows[j])
-    log = {name: np.ascontiguousarray(rows[:, i]) for i, name in enumerate(LOG_COLUMNS)}
-    result = _result(scenario, k, ref, log, divergence(stand.data, log))
+    with _capture_warnings() as warnings:
+        stepper = Stepper(stand, scenario, k=k, ref=ref)
+        n_log = round(scenario.duration * scenario.control_rate)
+        rows = np.full((n_log, len(LOG_COLUMNS)), np.nan)
+        for _ in range(stepper.n_warm):
+            _check_stop(cancel)
+            stepper.advance(1)
+            if warnings.count:
+                break
+        for j in range(n_log if not warnings.count else 0):
+            _check_stop(cancel)
+            stepper.tick(rows[j])
+            if warnings.count:
+                break
+    log = _log(rows)
+    result = _result(scenario, k, ref, log, _reason(stand.data, warnings, log))
     result.wall_s = time.perf_counter() - wall
     return result
 
@@ -340,77 +465,109 @@ class Job:
     ref: float = 0.0
 
 
-def run_batch(jobs: list[Job], *, nthread: int = 0) -> list[RunResult]:
-    """Simulate several runs at once with ``mujoco.rollout`` (the fast path).
+@dataclass(frozen=True)
+class RunPlan:
+    """A run's open-loop inputs at the control rate (memory grows with ticks, not steps).
+
+    n_warm, n_log: warm-up and logged ticks. steps_per_tick: physics steps per tick.
+    t: (n_log,) sample times, s. h_ref: (n_log,) base-height reference, m. alpha_ref:
+    (n_log,) knee reference, rad. ctrl: (n_warm + n_log, nu) actuator controls, held
+    over each tick.
+    """
+
+    n_warm: int
+    n_log: int
+    steps_per_tick: int
+    t: np.ndarray
+    h_ref: np.ndarray
+    alpha_ref: np.ndarray
+    ctrl: np.ndarray
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> RunPlan:
+        rate = scenario.control_rate
+        n_warm = round(scenario.warmup * rate)
+        n_log = round(scenario.duration * rate)
+        t = (np.arange(n_warm + n_log) - n_warm) / rate
+        h_ref, q_ref, ctrl, _, _ = references(scenario, t)
+        return cls(n_warm, n_log, scenario.steps_per_tick, t[n_warm:], h_ref[n_warm:],
+                   q_ref[n_warm:, 2], ctrl)  # fmt: skip
+
+    @property
+    def total_steps(self) -> int:
+        return (self.n_warm + self.n_log) * self.steps_per_tick
+
+
+def _run_chunked(job: Job, cancel: threading.Event | None) -> RunResult:
+    """One run of the fast path (see the module docstring), on the calling thread."""
+    from mujoco import rollout
+
+    wall = time.perf_counter()
+    st, sc = job.stand, job.scenario
+    configure(st, sc, k=job.k, ref=job.ref)
+    plan = RunPlan.of(sc)
+    m, d = st.model, st.data
+    nps, first = plan.steps_per_tick, plan.n_warm * plan.steps_per_tick
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty((1, mujoco.mj_stateSize(m, spec)))
+    samples = np.full((plan.n_log, m.nsensordata), np.nan)
+    buffers: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # chunk length -> (ctrl, sensors)
+    with _capture_warnings() as warnings, rollout.Rollout(nthread=0) as pool:
+        reset(st, sc, -plan.n_warm / sc.control_rate)
+        for s0 in range(0, plan.total_steps, CHUNK_STEPS):
+            _check_stop(cancel)
+            n = min(CHUNK_STEPS, plan.total_steps - s0)
+            if n not in buffers:
+                buffers[n] = (np.empty((1, n, m.nu)), np.empty((1, n, m.nsensordata)))
+            ctrl, sens = buffers[n]
+            ctrl[0] = plan.ctrl[np.arange(s0, s0 + n) // nps]
+            mujoco.mj_getState(m, d, state[0], spec)
+            warmstart = d.qacc_warmstart[None].copy()
+            # sensors recorded at step j are computed at its start, with its control
+            pool.rollout([m], [d], state, ctrl, skip_checks=True, nstep=n, state=None,
+                         sensordata=sens, initial_warmstart=warmstart, chunk_size=1)  # fmt: skip
+            lo = max(s0, first)
+            lo += (first - lo) % nps  # first sample step in this chunk
+            j0 = (lo - first) // nps
+            if warnings.count or _warned(d):
+                break  # this chunk's samples and later ones stay NaN
+            picked = sens[0, lo - s0 :: nps]
+            samples[j0 : j0 + len(picked)] = picked
+    rows = log_rows(st, samples, t=plan.t, h_ref=plan.h_ref, alpha_ref=plan.alpha_ref)
+    log = _log(rows)
+    result = _result(sc, job.k, job.ref, log, _reason(d, warnings, log))
+    result.wall_s = time.perf_counter() - wall
+    return result
+
+
+def run_batch(
+    jobs: list[Job], *, nthread: int = 0, cancel: threading.Event | None = None
+) -> list[RunResult]:
+    """Simulate several runs with ``mujoco.rollout`` (the fast path).
 
     The references are open-loop, so each run's control sequence (held at the control
-    rate) is built up front and the whole run executes in C, in parallel over
-    ``nthread`` threads (0: the calling thread). Sensor values that rollout records
-    at physics step ``j`` are computed at the start of that step, with its control:
-    sample ``i`` is step ``i*steps_per_tick`` of the logged part, the same instant as
-    in ``run``. Runs shorter than the longest one in the batch are padded with their
-    last control; the padding is discarded. Each job needs its own Stand (rollout
-    takes one model per run); distinct stands may share nothing but the model file.
+    rate) is built up front and the run executes in C, chunk by chunk, in its own
+    ``MjData``. Sensor values that rollout records at physics step ``j`` are computed
+    at the start of that step, with its control: sample ``i`` is step
+    ``i*steps_per_tick`` of the logged part, the same instant as in ``run``. With
+    ``nthread`` > 1 the runs go in parallel threads (rollout releases the GIL while it
+    steps). Each job needs its own Stand; distinct stands may share nothing but the
+    model file. ``cancel`` (or ``STOP``) set: the runs raise Interrupted within a chunk.
 
     Returns:
       One RunResult per job, in order, bit-identical to ``run`` on the same job.
     """
-    from mujoco import rollout
-
-    if not jobs:
-        return []
-    wall = time.perf_counter()
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    plans = []
-    for job in jobs:
-        sc = job.scenario
-        configure(job.stand, sc, k=job.k, ref=job.ref)
-        rate = sc.control_rate
-        n_warm = round(sc.warmup * rate)
-        n_log = round(sc.duration * rate)
-        t = (np.arange(n_warm + n_log) - n_warm) / rate
-        h_ref, q_ref, ctrl, _, _ = references(sc, t)
-        reset(job.stand, sc, t[0])
-        state = np.empty(mujoco.mj_stateSize(job.stand.model, spec))
-        mujoco.mj_getState(job.stand.model, job.stand.data, state, spec)
-        plans.append(
-            (n_warm, n_log, h_ref, q_ref, np.repeat(ctrl, sc.steps_per_tick, axis=0), state)
-        )
-    nstep = max(p[4].shape[0] for p in plans)
-    nu = jobs[0].stand.model.nu
-    control = np.empty((len(jobs), nstep, nu))
-    for i, p in enumerate(plans):
-        c = p[4]
-        control[i, : c.shape[0]] = c
-        control[i, c.shape[0] :] = c[-1]
-    models = [job.stand.model for job in jobs]
-    datas = [mujoco.MjData(models[0]) for _ in range(max(1, nthread))]
-    with rollout.Rollout(nthread=nthread) as pool:
-        state, sens = pool.rollout(models, datas, np.stack([p[5] for p in plans]), control)
-    # rollout keeps no warnings, but MuJoCo's reaction to an unstable step (mjWARN_BADQACC)
-    # is mj_resetData, which sends the time (state[..., 0]) back to 0: detect that.
-    steps = np.diff(state[:, :, 0], axis=1)
-    reset_run = ~np.all(steps > 0, axis=1) | ~np.all(np.isfinite(state), axis=(1, 2))
-    results = []
-    for i, (job, (n_warm, n_log, h_ref, q_ref, _, _)) in enumerate(zip(jobs, plans, strict=True)):
-        st, sc = job.stand, job.scenario
-        nps = sc.steps_per_tick
-        samp = sens[i, n_warm * nps : (n_warm + n_log) * nps : nps]
-        cols = dict(zip(SENSOR_COLUMNS, samp[:, _sensor_adr(st)].T, strict=True))
-        cols["t"] = np.arange(n_log) / sc.control_rate
-        cols["h_ref"] = h_ref[n_warm:]
-        cols["alpha_ref"] = q_ref[n_warm:, 2]
-        # MuJoCo's qfrc_spring, with its own arithmetic: -k*(qpos - qpos_spring)
-        k_knee = st.model.jnt_stiffness[st.knee_joint]
-        cols["tau_spring"] = -k_knee * (cols["alpha"] - st.model.qpos_spring[st.knee_qpos])
-        log = {c: np.ascontiguousarray(cols[c]) for c in LOG_COLUMNS}
-        if reset_run[i]:  # rerun alone with the plain loop, which reports MuJoCo's warning
-            results.append(run(st, sc, k=job.k, ref=job.ref))
-            continue
-        results.append(_result(sc, job.k, job.ref, log, divergence(None, log)))
-    share = (time.perf_counter() - wall) / len(jobs)
-    for r in results:
-        r.wall_s = r.wall_s or share
+    if nthread <= 1 or len(jobs) <= 1:
+        return [_run_chunked(job, cancel) for job in jobs]
+    cancel = cancel or threading.Event()
+    pool = ThreadPoolExecutor(max_workers=min(nthread, len(jobs)))
+    try:
+        results = list(pool.map(lambda job: _run_chunked(job, cancel), jobs))
+    except BaseException:
+        cancel.set()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown()
     return results
 
 
@@ -421,21 +578,29 @@ def _result(
     n_cycles = scenario.n_cycles
     window = (0, round(n_cycles * scenario.T * rate))
     result = RunResult(scenario, k, ref, log, window, n_cycles, float("nan"), float("nan"))
+    if not reason:
+        tau = result.windowed("tau_motor")
+        with np.errstate(over="ignore", invalid="ignore"):
+            E = joule_energy(tau, dt=1 / rate, K=scenario.K)
+            P = mean_power(E, n_samples=tau.size, dt=1 / rate)
+        if math.isfinite(E) and math.isfinite(P):
+            result.E, result.P = E, P
+        else:
+            reason = f"energy is not a finite number (E = {E} J with K = {scenario.K:g})"
     if reason:
         result.status, result.reason = "failed", reason
-    else:
-        tau = result.windowed("tau_motor")
-        result.E = joule_energy(tau, dt=1 / rate, K=scenario.K)
-        result.P = mean_power(result.E, n_samples=tau.size, dt=1 / rate)
     return result
 
 
-def divergence(data: mujoco.MjData | None, log: dict[str, np.ndarray]) -> str:
+def _reason(data: mujoco.MjData, warnings: _Warnings, log: dict[str, np.ndarray]) -> str:
     """Why a run diverged ("" if it did not): a MuJoCo warning or a non-finite log."""
-    for i, w in enumerate(data.warning if data is not None else ()):
+    for i, w in enumerate(data.warning):
         if w.number > 0:
             name = mujoco.mjtWarning(i).name
-            return f"MuJoCo warning {name} ({w.number}x, last info {w.lastinfo})"
+            text = f"MuJoCo warning {name} ({w.number}x, last info {w.lastinfo})"
+            return f"{text}: {warnings.first}" if warnings.first else text
+    if warnings.count:
+        return f"MuJoCo warning: {warnings.first}"
     for name, col in log.items():
         if not np.all(np.isfinite(col)):
             return f"non-finite {name} at t = {log['t'][~np.isfinite(col)][0]:.2f} s"
