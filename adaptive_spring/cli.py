@@ -1,15 +1,25 @@
 """The ``aspring`` command line: a thin layer over the library.
 
 Exit codes: 0 success; 1 ``--check`` found drift; 2 bad input (one-line ``error:``
-message, no traceback); 3 some sweep rows failed; 130 interrupted.
+message, no traceback); 3 some sweep rows failed; 4 an internal error (one line
+``error: internal error: ...``; ``ASPRING_DEBUG=1`` shows the traceback); 130
+interrupted (Ctrl-C or SIGTERM, one line ``interrupted``).
+
+``main`` is the single error boundary of every command (the fit and bench commands
+register into the same app). It turns SIGINT and SIGTERM into KeyboardInterrupt and
+asks running simulations to stop (``experiment.STOP``), wherever they arrive: during
+an import, while a grid is queued, or in a run. A second signal exits at once.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 import time
+import traceback
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -19,7 +29,7 @@ from typer.exceptions import TyperException
 # aspring never renders with MuJoCo: skip its OpenGL probe (glfw starts a subprocess).
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-from adaptive_spring.errors import AspringError  # noqa: E402
+from adaptive_spring.errors import AspringError, clip  # noqa: E402
 from adaptive_spring.plotworker import PlotWorker  # noqa: E402
 
 app = typer.Typer(
@@ -30,7 +40,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-EXIT_DRIFT, EXIT_INPUT, EXIT_FAILED_ROWS = 1, 2, 3
+EXIT_DRIFT, EXIT_INPUT, EXIT_FAILED_ROWS, EXIT_INTERNAL, EXIT_INTERRUPTED = 1, 2, 3, 4, 130
 
 
 def _err(msg: str) -> None:
@@ -51,7 +61,7 @@ def sweep(
 ) -> None:
     """Run every scenario: baseline, closed-form fit, spring re-run, refinement, table."""
     # Fork the plot worker first, so matplotlib loads beside MuJoCo and the simulations.
-    plotter = PlotWorker.start() if plots else None
+    plotter = PlotWorker.start(preload="adaptive_spring.plots:warm_up") if plots else None
     try:
         _sweep(config, out, check, rtol, threads, quiet, plotter)
     finally:
@@ -68,9 +78,17 @@ def _sweep(
     quiet: bool,
     plotter: PlotWorker | None,
 ) -> None:
+    from adaptive_spring import plots as figures
     from adaptive_spring.config import load_config
+    from adaptive_spring.io import ResultDir
     from adaptive_spring.report import check as check_table
-    from adaptive_spring.report import drift_table, read_table, table_md, write_results
+    from adaptive_spring.report import (
+        drift_table,
+        is_result_file,
+        read_table,
+        table_md,
+        write_results,
+    )
     from adaptive_spring.sweep import run_sweep
 
     if not rtol >= 0:
@@ -79,19 +97,28 @@ def _sweep(
         raise AspringError(f"--threads must be >= 0, got {threads}")
     t0 = time.perf_counter()
     cfg = load_config(config)
+    # Everything that can be checked is checked before simulating.
     reference = read_table(check) if check is not None else None
-    out_dir = out or Path("results") / cfg.name
+    out_dir = out if out is not None else Path("results") / cfg.name
+    with ResultDir(out_dir, owned=is_result_file) as stage:
 
-    def draw_early(outcomes: list) -> None:  # the torque-angle figure needs no refined runs
-        if plotter is not None:
-            plotter.submit(outcomes, out_dir, figures=("fig_torque_angle.png",))
+        def draw_early(outcomes: list) -> None:  # the torque-angle figure needs no refined runs
+            if plotter is not None:
+                figures.submit(plotter, outcomes, stage.path, figures=("fig_torque_angle.png",))
 
-    outcomes = run_sweep(
-        cfg, progress=None if quiet else _err, nthread=threads, on_spring_runs=draw_early
-    )
-    written = write_results(
-        cfg, outcomes, out_dir, wall_s=time.perf_counter() - t0, plotter=plotter
-    )
+        try:
+            outcomes = run_sweep(
+                cfg, progress=None if quiet else _err, nthread=threads, on_spring_runs=draw_early
+            )
+            written = write_results(
+                cfg, outcomes, stage.path, wall_s=time.perf_counter() - t0, plotter=plotter
+            )
+        except BaseException:
+            if plotter is not None:  # stop drawing before the staging folder goes
+                plotter.close()
+            raise
+        stage.commit()
+    written = [out_dir / p.relative_to(stage.path) for p in written]
     rows = [o.row for o in outcomes]
     typer.echo(table_md(rows), nl=False)
     if not quiet:
@@ -153,23 +180,81 @@ def _register_plugins() -> None:
     bench_cli.register(app)
 
 
+_signalled = False
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    global _signalled
+    if _signalled:  # a second signal: the user insists
+        os.write(2, b"interrupted\n")
+        os._exit(EXIT_INTERRUPTED)
+    _signalled = True
+    experiment = sys.modules.get("adaptive_spring.experiment")
+    if experiment is not None:
+        experiment.STOP.set()
+    raise KeyboardInterrupt
+
+
+def _install_signal_handlers() -> dict:
+    try:
+        return {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread: leave the signals alone
+        return {}
+
+
+def _interrupted() -> int:
+    _err("interrupted")
+    return EXIT_INTERRUPTED
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: runs the app and turns every input error into one line and exit 2."""
+    """Entry point and the CLI's single error boundary: an AspringError or a usage error
+    is one line and exit 2, an interruption one ``interrupted`` line and exit 130, any
+    other exception one ``error: internal error: ...`` line and exit 4 (with the
+    traceback only when ASPRING_DEBUG=1)."""
+    global _signalled
+    _signalled = False
+    debug = os.environ.get("ASPRING_DEBUG", "") not in ("", "0")
+    previous = _install_signal_handlers()
+    try:
+        with warnings.catch_warnings():
+            if not debug:  # numpy's overflow warnings are not for the user
+                warnings.simplefilter("ignore", RuntimeWarning)
+            return _main(argv, debug)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _main(argv: list[str] | None, debug: bool) -> int:
     try:
         _register_plugins()
         rv = app(args=argv, prog_name="aspring", standalone_mode=False)
     except typer.Exit as e:
-        return e.exit_code
+        return _interrupted() if e.exit_code == EXIT_INTERRUPTED else e.exit_code
     except (typer.Abort, KeyboardInterrupt):
-        _err("interrupted")
-        return 130
+        return _interrupted()
     except TyperException as e:  # usage errors: unknown option, bad value, ...
+        if _signalled:
+            return _interrupted()
         msg = e.format_message().splitlines()
         _err(f"error: {msg[0] if msg else type(e).__name__}")
         return EXIT_INPUT
     except AspringError as e:
-        _err(f"error: {str(e).splitlines()[0] if str(e) else type(e).__name__}")
+        if _signalled:  # e.g. a figure job that the signal stopped
+            return _interrupted()
+        _err(f"error: {clip(str(e).splitlines()[0], 2000) if str(e) else type(e).__name__}")
         return EXIT_INPUT
+    except SystemExit:
+        raise
+    except BaseException as e:  # noqa: BLE001 - the boundary: never a traceback
+        if _signalled:  # e.g. an ImportError from an import the signal cut short
+            return _interrupted()
+        if debug:
+            traceback.print_exc()
+        first = str(e).splitlines()[0] if str(e) else ""
+        _err(f"error: internal error: {type(e).__name__}: {clip(first, 300)}")
+        return EXIT_INTERNAL
     return rv if isinstance(rv, int) else 0
 
 

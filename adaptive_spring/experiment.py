@@ -171,7 +171,6 @@ class Scenario:
         return asdict(self)
 
 
-
 @dataclass
 class RunResult:
     """A logged run and its energy over whole cycles.
@@ -241,7 +240,6 @@ def conventions(s: Scenario) -> dict:
         "over whole cycles from t = 0",
         "sample_instant": "right after each reference update",
     }
-
 
 
 # -- MuJoCo's warnings ------------------------------------------------------------------

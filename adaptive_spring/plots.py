@@ -1,7 +1,9 @@
-"""Sweep plots (PNG, matplotlib's Agg backend; imported only when plots are written).
+"""Sweep plots (PNG, matplotlib's Agg backend; matplotlib is imported only to draw).
 
-The figures are drawn from ``plotworker.PlotCase`` records (plain data), usually in the
-plot worker process.
+The figures' data contract lives here: ``plot_cases`` turns sweep outcomes into
+``PlotCase`` records (plain data, so a drawing process never imports MuJoCo to
+unpickle them), and ``draw`` draws one of ``FIGURE_FILES`` from them. ``submit``
+queues figures on a ``plotworker.PlotWorker``, which draws them in the background.
 
 Torques are knee motor torques in N*m (positive in the joint's positive direction),
 angles are knee angles in rad (authors' convention).
@@ -10,11 +12,76 @@ angles are knee angles in rad (authors' convention).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from adaptive_spring.plotworker import FIGURE_FILES, PlotCase
+if TYPE_CHECKING:
+    from adaptive_spring.plotworker import PlotWorker
+    from adaptive_spring.sweep import ScenarioOutcome
+
+FIGURE_FILES = ("fig_torque_angle.png", "fig_torque_cycle.png", "fig_energy.png")
+PRELOAD = "adaptive_spring.plots:warm_up"  # for PlotWorker.start(preload=...)
+
+
+@dataclass
+class PlotCase:
+    """What the figures need of one scenario, as plain data.
+
+    runs: kind ("baseline", "spring", "refined") -> column -> (n,) array over the run's
+    whole-cycle window, columns ``t`` (s), ``alpha`` (rad), ``tau_motor`` (N*m).
+    fit: (k, alpha0) of the closed-form spring, or None. row: the table row.
+    """
+
+    label: str
+    title: str
+    period_samples: int
+    runs: dict
+    fit: tuple[float, float] | None
+    row: dict
+
+
+def plot_cases(outcomes: list[ScenarioOutcome]) -> list[PlotCase]:
+    cases = []
+    for o in outcomes:
+        s = o.baseline.scenario
+        runs = {}
+        for kind in ("baseline", "spring", "refined"):
+            run = getattr(o, kind)
+            if run is not None and run.status == "ok":
+                runs[kind] = {c: run.windowed(c) for c in ("t", "alpha", "tau_motor")}
+        cases.append(
+            PlotCase(
+                label=o.label,
+                title=f"{o.label}: m={s.m:g} T={s.T:g} A={s.A:g} h0={s.h0:g}",
+                period_samples=round(s.T * s.control_rate),
+                runs=runs,
+                fit=(o.fit.k, o.fit.alpha0) if o.fit is not None else None,
+                row=dict(o.row),
+            )
+        )
+    return cases
+
+
+def submit(
+    worker: PlotWorker,
+    outcomes: list[ScenarioOutcome],
+    out_dir: Path,
+    *,
+    figures: tuple[str, ...] = FIGURE_FILES,
+) -> list[Path]:
+    """Queue ``figures`` (names from FIGURE_FILES) of ``outcomes`` on ``worker``, one job
+    each (drawn in parallel); returns the paths they will have."""
+    unknown = set(figures) - set(FIGURE_FILES)
+    if unknown:
+        raise ValueError(f"unknown figure(s) {sorted(unknown)}")
+    cases = plot_cases(outcomes)
+    for name in figures:
+        worker.submit(draw, name, cases, Path(out_dir), name=name)
+    return [Path(out_dir) / name for name in figures]
+
 
 DPI = 80
 PNG_OPTIONS = {"compress_level": 3}  # zlib 3 vs the default 6: ~12 % faster, files 5 % larger
@@ -151,7 +218,7 @@ FIGURES = tuple(zip(FIGURE_FILES, ("torque_angle", "torque_cycle", "energy_bars"
 
 
 def draw(name: str, cases: list[PlotCase], out_dir: Path) -> Path:
-    """Draw the figure ``name`` (one of ``plotworker.FIGURE_FILES``) into ``out_dir``,
+    """Draw the figure ``name`` (one of ``FIGURE_FILES``) into ``out_dir``,
     atomically; returns its path."""
     from adaptive_spring.io import atomic_write_with
 
@@ -163,10 +230,11 @@ def draw(name: str, cases: list[PlotCase], out_dir: Path) -> Path:
 
 
 def warm_up() -> None:
-    # The first draw of a process loads fonts and builds caches (~0.1 s): do it while
-    # the simulations still run.
+    """Import matplotlib and draw a throwaway figure: the first draw of a process loads
+    fonts and builds caches (~0.1 s), best done while the simulations still run."""
     import io
 
+    preload()
     fig = _figure(figsize=(2, 2))
     ax = fig.subplots()
     ax.plot([0, 1], [0, 1], label="α τ N·m")

@@ -1,4 +1,6 @@
-"""Result files of a sweep, all written atomically into ``results/<name>/``.
+"""Result files of a sweep, all written into a staging folder that replaces
+``results/<name>/`` as a whole (``io.ResultDir``; ``RESULT_FILES`` says which entries
+of an existing folder belong to the results, the others are carried over).
 
 - ``table.csv``: one row per scenario, columns ``sweep.TABLE_COLUMNS``.
 - ``table.md`` (also printed) and ``table.tex``: the paper's Table 1 layout plus mean
@@ -25,15 +27,24 @@ from pathlib import Path
 
 import numpy as np
 
+from adaptive_spring import plots
 from adaptive_spring.config import SweepConfig
-from adaptive_spring.errors import AspringError
+from adaptive_spring.errors import AspringError, InputError, clip
 from adaptive_spring.experiment import LOG_COLUMNS, RunResult, conventions
-from adaptive_spring.io import atomic_write
+from adaptive_spring.io import atomic_write, read_text
 from adaptive_spring.model import model_hash, model_path
-from adaptive_spring.plotworker import FIGURE_FILES, PlotWorker
+from adaptive_spring.plotworker import PlotWorker
 from adaptive_spring.sweep import TABLE_COLUMNS, ScenarioOutcome
 
 CHECK_COLUMNS = ("ratio", "k", "alpha0")
+KEY_COLUMNS = ("m", "T", "A", "h0")
+RESULT_FILES = ("table.csv", "table.md", "table.tex", "metadata.json", "logs")
+
+
+def is_result_file(name: str) -> bool:
+    """Whether an entry of a results folder is a sweep's own (replaced by the next sweep);
+    other entries, such as a committed ``reference.csv``, are kept."""
+    return name in RESULT_FILES or (name.startswith("fig_") and name.endswith(".png"))
 
 
 def _fmt(v: object) -> str:
@@ -168,8 +179,9 @@ def write_results(
     cfg: SweepConfig, outcomes: list[ScenarioOutcome], out_dir: Path, *, wall_s: float,
     plotter: PlotWorker | None = None,
 ) -> list[Path]:  # fmt: skip
-    """Write every result file; returns their paths. ``plotter`` (a started
-    ``plots.PlotWorker``) draws the PNGs while this process writes the rest."""
+    """Write every result file into ``out_dir`` (a ``ResultDir`` staging folder, in the
+    CLI); returns their paths. ``plotter`` (a started ``PlotWorker``) draws the PNGs
+    while this process writes the rest."""
     out_dir = Path(out_dir)
     rows = [o.row for o in outcomes]
     written = []
@@ -181,9 +193,11 @@ def write_results(
                 path = logs / f"{o.label}_{kind}.csv"
                 write_run(run, path)
                 written.append(path)
+    figures = []
     if plotter is not None:
-        rest = tuple(f for f in FIGURE_FILES if f not in plotter.submitted)
-        plotter.submit(outcomes, out_dir, figures=rest)
+        figures = [out_dir / f for f in plots.FIGURE_FILES if f in plotter.names]
+        rest = tuple(f for f in plots.FIGURE_FILES if f not in plotter.names)
+        figures += plots.submit(plotter, outcomes, out_dir, figures=rest)
     caption = (
         f"aspring sweep {cfg.name}: Joule energy (K = {outcomes[0].baseline.scenario.K}) over "
         "whole cycles of a 10 s log at 100 Hz, MuJoCo twin."
@@ -192,13 +206,14 @@ def write_results(
         ("table.md", table_md(rows)),
         ("table.tex", table_tex(rows, caption=caption)),
         ("metadata.json", json.dumps(metadata(cfg, outcomes, wall_s=wall_s), indent=2) + "\n"),
-        ("table.csv", table_csv(rows)),  # last: its presence means the sweep completed
+        ("table.csv", table_csv(rows)),
     ):
         if name == "table.csv" and plotter is not None:
             try:
-                written += plotter.wait()
+                plotter.wait()
             except RuntimeError as e:
                 raise AspringError(str(e)) from None
+            written += figures
         atomic_write(out_dir / name, text)
         written.append(out_dir / name)
     return written
@@ -206,24 +221,49 @@ def write_results(
 
 # -- regression check -----------------------------------------------------------------
 def read_table(path: Path) -> list[dict]:
+    """Read a ``--check`` reference (a table.csv) and check it before any simulation.
+
+    Raises InputError with one line naming the file and the line: not a regular UTF-8
+    text file of bounded size, not valid CSV (an unterminated quote, an oversized
+    field), no data rows, a missing column, a row with the wrong number of fields, or
+    a scenario or checked value that is not a number.
+    """
     import csv
 
+    text = read_text(path, what="reference table")
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    lines: list[tuple[int, list[str]]] = []
     try:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except OSError as e:
-        raise AspringError(f"{path}: cannot read reference: {e.strerror}") from None
-    if not rows:
-        raise AspringError(f"{path}: reference table is empty")
-    need = {"m", "T", "A", "h0", *CHECK_COLUMNS}
-    missing = need - set(rows[0])
+        for fields in reader:
+            if fields:
+                lines.append((reader.line_num, fields))
+    except csv.Error as e:
+        raise InputError(f"{path}: line {reader.line_num}: not valid CSV: {e}") from None
+    if len(lines) < 2:
+        raise InputError(f"{path}: reference table has no data rows")
+    header = lines[0][1]
+    missing = [c for c in (*KEY_COLUMNS, *CHECK_COLUMNS) if c not in header]
     if missing:
-        raise AspringError(f"{path}: reference lacks column(s) {', '.join(sorted(missing))}")
+        raise InputError(f"{path}: reference lacks column(s) {', '.join(missing)}")
+    rows = []
+    for num, fields in lines[1:]:
+        if len(fields) != len(header):
+            raise InputError(
+                f"{path}: line {num}: {len(fields)} field(s), the header has {len(header)}"
+            )
+        row = dict(zip(header, fields, strict=True))
+        for c in (*KEY_COLUMNS, *CHECK_COLUMNS):
+            try:
+                float(row[c])
+            except ValueError:
+                msg = f"{path}: line {num}: {c} is not a number: {clip(row[c])}"
+                raise InputError(msg) from None
+        rows.append(row)
     return rows
 
 
 def _key(r: dict) -> tuple:
-    return tuple(round(float(r[c]), 9) for c in ("m", "T", "A", "h0"))
+    return tuple(round(float(r[c]), 9) for c in KEY_COLUMNS)
 
 
 def check(rows: list[dict], reference: list[dict], *, rtol: float) -> list[tuple]:

@@ -14,6 +14,11 @@ Per scenario, on one compiled model whose mass and spring change at run time:
 
 Scenarios run in parallel threads, one per core, each scenario in turn on its own
 compiled model (``mujoco.rollout`` releases the GIL while it steps).
+
+Interruption: a KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one by the CLI)
+while the sweep waits for its threads cancels every queued scenario and stops the
+running ones at their next rollout chunk (``experiment.CHUNK_STEPS``), then re-raises:
+the sweep stops within a fraction of a second whatever the grid or the timestep.
 """
 
 from __future__ import annotations
@@ -78,10 +83,16 @@ def _fit_or_fail(o: ScenarioOutcome, fitter: Callable[[], SpringFit]) -> SpringF
     return f
 
 
-def spring_stage(stand: Stand, scenario: Scenario, label: str) -> ScenarioOutcome:
+def _ratio(a: float, b: float) -> float:
+    return a / b if b != 0 else float("nan")
+
+
+def spring_stage(
+    stand: Stand, scenario: Scenario, label: str, *, cancel: threading.Event | None = None
+) -> ScenarioOutcome:
     """Baseline, closed-form fit and spring re-run of one scenario on one compiled model.
-    Failures are recorded in the outcome, never raised."""
-    (base,) = run_batch([Job(stand, scenario)])
+    Failures are recorded in the outcome, never raised (only an interruption is)."""
+    (base,) = run_batch([Job(stand, scenario)], cancel=cancel)
     o = ScenarioOutcome(label, base)
     if base.status != "ok":
         _fail(o, f"baseline: {base.reason}")
@@ -94,20 +105,22 @@ def spring_stage(stand: Stand, scenario: Scenario, label: str) -> ScenarioOutcom
             ),
         )  # fmt: skip
     if o.status == "ok":
-        (o.spring,) = run_batch([Job(stand, scenario, k=o.fit.k, ref=o.fit.alpha0)])
+        (o.spring,) = run_batch([Job(stand, scenario, k=o.fit.k, ref=o.fit.alpha0)], cancel=cancel)
         if o.spring.status != "ok":
             _fail(o, f"spring run: {o.spring.reason}")
     o.row = table_row(o)
     return o
 
 
-def refine_stage(stand: Stand, o: ScenarioOutcome) -> ScenarioOutcome:
+def refine_stage(
+    stand: Stand, o: ScenarioOutcome, *, cancel: threading.Event | None = None
+) -> ScenarioOutcome:
     """Refit on the spring re-run and re-run the refined spring (in place)."""
     if o.status == "ok":
         o.refit = _fit_or_fail(o, lambda: refit(o.spring))
     if o.status == "ok":
         sc = o.baseline.scenario
-        (o.refined,) = run_batch([Job(stand, sc, k=o.refit.k, ref=o.refit.alpha0)])
+        (o.refined,) = run_batch([Job(stand, sc, k=o.refit.k, ref=o.refit.alpha0)], cancel=cancel)
         if o.refined.status != "ok":
             _fail(o, f"refined run: {o.refined.reason}")
     o.row = table_row(o)
@@ -137,6 +150,7 @@ def run_sweep(
     for _ in range(workers):
         stands.put(Stand())
     lock = threading.Lock()
+    cancel = threading.Event()
     t0 = time.perf_counter()
     done = {"spring": 0, "refined": 0}
 
@@ -159,11 +173,13 @@ def run_sweep(
         return o
 
     say(f"sweep {cfg.name}: {n} scenarios on {workers} thread(s)")
-    with ThreadPoolExecutor(max_workers=workers) as pool:
+    pool = ThreadPoolExecutor(max_workers=workers)
+    try:
         outcomes = list(
             pool.map(
                 lambda i: on_stand(
-                    "spring", lambda st: spring_stage(st, cfg.scenarios[i], cfg.labels[i])
+                    "spring",
+                    lambda st: spring_stage(st, cfg.scenarios[i], cfg.labels[i], cancel=cancel),
                 ),
                 range(n),
             )
@@ -172,8 +188,17 @@ def run_sweep(
             on_spring_runs(outcomes)
         if cfg.refine:
             outcomes = list(
-                pool.map(lambda o: on_stand("refined", lambda st: refine_stage(st, o)), outcomes)
+                pool.map(
+                    lambda o: on_stand("refined", lambda st: refine_stage(st, o, cancel=cancel)),
+                    outcomes,
+                )
             )
+    except BaseException:
+        # Without this, the pool's exit would run every queued scenario first.
+        cancel.set()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown()
     say(f"done: {n} scenarios in {time.perf_counter() - t0:.2f} s")
     return outcomes
 
@@ -192,15 +217,17 @@ def table_row(o: ScenarioOutcome) -> dict:
     if o.fit is not None:
         row.update(k=o.fit.k, alpha0=o.fit.alpha0, ratio_pred=o.fit.ratio_pred, E_pred=o.fit.E_pred)
     if o.spring is not None and o.spring.status == "ok":
-        row.update(Ea=o.spring.E, Pa=o.spring.P, ratio=o.spring.E / b.E)
+        row.update(Ea=o.spring.E, Pa=o.spring.P, ratio=_ratio(o.spring.E, b.E))
     if o.refit is not None:
         row.update(
             k_refined=o.refit.k,
             alpha0_refined=o.refit.alpha0,
-            ratio_pred_refined=o.refit.E_pred / b.E,
+            ratio_pred_refined=_ratio(o.refit.E_pred, b.E),
             dk_refined_rel=(o.refit.k - o.fit.k) / o.fit.k,
             dalpha0_refined=o.refit.alpha0 - o.fit.alpha0,
         )
     if o.refined is not None and o.refined.status == "ok":
-        row.update(Ea_refined=o.refined.E, Pa_refined=o.refined.P, ratio_refined=o.refined.E / b.E)
+        row.update(
+            Ea_refined=o.refined.E, Pa_refined=o.refined.P, ratio_refined=_ratio(o.refined.E, b.E)
+        )
     return row

@@ -1,23 +1,29 @@
-"""The plot worker: figures drawn in forked processes, early and late, atomically."""
+"""The plot worker (generic background jobs) and the figures drawn on it: early and
+late, in forked processes, atomically."""
 
 from __future__ import annotations
 
+import os
 import time
+from pathlib import Path
 
 import pytest
 
-from adaptive_spring.plotworker import FIGURE_FILES, PlotWorker, plot_cases
+from adaptive_spring import plots
+from adaptive_spring.plots import FIGURE_FILES, plot_cases
+from adaptive_spring.plotworker import PlotWorker
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def test_worker_draws_early_and_late_figures(table1, tmp_path):
     outcomes = list(table1.values())
-    w = PlotWorker.start()
+    w = PlotWorker.start(preload=plots.PRELOAD)
     try:
-        w.submit(outcomes, tmp_path, figures=(FIGURE_FILES[0],))
-        w.submit(outcomes, tmp_path, figures=FIGURE_FILES[1:])
-        paths = w.wait()
+        paths = plots.submit(w, outcomes, tmp_path, figures=(FIGURE_FILES[0],))
+        paths += plots.submit(w, outcomes, tmp_path, figures=FIGURE_FILES[1:])
+        assert w.names == set(FIGURE_FILES)
+        w.wait()
     finally:
         w.close()
     assert [p.name for p in paths] == list(FIGURE_FILES)
@@ -38,7 +44,7 @@ def test_failed_drawing_is_reported(table1, tmp_path):
     blocker.write_text("a file where the output folder should be")
     w = PlotWorker.start()
     try:
-        w.submit(list(table1.values()), blocker, figures=FIGURE_FILES[:1])
+        plots.submit(w, list(table1.values()), blocker, figures=FIGURE_FILES[:1])
         with pytest.raises(RuntimeError, match="failed"):
             w.wait()
     finally:
@@ -49,7 +55,7 @@ def test_unknown_figure_is_rejected(table1, tmp_path):
     w = PlotWorker.start()
     try:
         with pytest.raises(ValueError):
-            w.submit(list(table1.values()), tmp_path, figures=("fig_nope.png",))
+            plots.submit(w, list(table1.values()), tmp_path, figures=("fig_nope.png",))
     finally:
         w.close()
 
@@ -62,3 +68,23 @@ def test_plot_cases_hold_whole_cycle_windows(table1):
     assert len(c.runs["baseline"]["alpha"]) == base.row["window_end"] - base.row["window_start"]
     assert c.fit == (base.fit.k, base.fit.alpha0)
     assert c.period_samples == 188
+
+
+def test_worker_runs_any_module_level_job_and_stops_a_running_one(tmp_path):
+    """The worker knows nothing of figures; close() stops a job that is still running."""
+    from adaptive_spring.io import atomic_write
+
+    w = PlotWorker.start()
+    try:
+        w.submit(atomic_write, tmp_path / "a.txt", "hello", name="a")
+        w.wait()
+    finally:
+        w.close()
+    assert (tmp_path / "a.txt").read_text() == "hello"
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    w = PlotWorker.start()
+    w.submit(Path.read_text, fifo, name="blocks")  # blocks until a writer opens the FIFO
+    t = time.monotonic()
+    w.close()
+    assert time.monotonic() - t < 30
