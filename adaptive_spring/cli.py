@@ -255,6 +255,10 @@ def _main(argv: list[str] | None, debug: bool) -> int:
         first = str(e).splitlines()[0] if str(e) else ""
         _err(f"error: internal error: {type(e).__name__}: {clip(first, 300)}")
         return EXIT_INTERNAL
+    # click returns (rather than raises) the code of a typer.Exit, and typer turns a
+    # KeyboardInterrupt into Exit(130)
+    if rv == EXIT_INTERRUPTED:
+        return _interrupted()
     return rv if isinstance(rv, int) else 0
 
 

@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -180,17 +179,67 @@ def test_interrupted_sweep_keeps_the_previous_table(tmp_path):
         [sys.executable, "-m", "adaptive_spring", "sweep", str(cfg), "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT,
     )  # fmt: skip
-    deadline = time.monotonic() + 60
-    line = ""
-    while "scenarios on" not in line and time.monotonic() < deadline:
-        line = proc.stderr.readline()
-    time.sleep(0.5)
+    for line in proc.stderr:  # wait until some scenarios are done, mid-sweep
+        if "[spring 2/36]" in line:
+            break
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "interrupted"
     assert (out / "table.csv").read_text() == "previous,complete,table\n"
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
+def _plain_env() -> dict:
+    return {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
+
+
+def test_overflowing_energy_fails_its_row_without_warnings(tmp_path):
+    cfg = tmp_path / "k.yaml"
+    cfg.write_text("name: k\nbase: {duration: 2.0, warmup_min: 1.0, K: 1.0e+308}\n"
+                   "variants: [{label: huge}]\n")  # fmt: skip
+    p = subprocess.run(
+        [sys.executable, "-m", "adaptive_spring", "sweep", str(cfg), "--out", str(tmp_path / "o"),
+         "--no-plots"], capture_output=True, text=True, cwd=tmp_path, env=_plain_env(), timeout=120,
+    )  # fmt: skip
+    assert p.returncode == 3, p.stderr
+    with open(tmp_path / "o" / "table.csv") as f:
+        (row,) = csv.DictReader(f)
+    assert row["status"] == "failed" and "not a finite number" in row["reason"]
+    assert "Warning" not in p.stderr and "warn" not in p.stderr.lower()
+
+
+def test_diverging_simulate_gives_one_line_and_no_mujoco_log(tmp_path):
+    p = subprocess.run(
+        [sys.executable, "-m", "adaptive_spring", "simulate", "--m", "1000000", "--duration", "2",
+         "--out", str(tmp_path / "log.csv")], capture_output=True, text=True, cwd=tmp_path,
+        env=_plain_env(), timeout=120,
+    )  # fmt: skip
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Nan, Inf or huge value in QACC" in lines[0], p.stderr
+    assert "WARNING" not in p.stdout
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_main_turns_an_unexpected_exception_into_one_line(capsys, monkeypatch):
+    """The boundary itself, in-process: a command that fails with a bug."""
+    from adaptive_spring import cli
+
+    def broken() -> None:
+        {}["missing"]
+
+    cli.app.command("broken-for-test", hidden=True)(broken)
+    try:
+        monkeypatch.delenv("ASPRING_DEBUG", raising=False)
+        assert cli.main(["broken-for-test"]) == cli.EXIT_INTERNAL
+        err = capsys.readouterr().err
+        assert err == "error: internal error: KeyError: 'missing'\n"
+        monkeypatch.setenv("ASPRING_DEBUG", "1")
+        assert cli.main(["broken-for-test"]) == cli.EXIT_INTERNAL
+        assert "Traceback" in capsys.readouterr().err
+    finally:
+        cli.app.registered_commands.pop()
 
 
 def test_atomic_write_keeps_old_file_when_the_writer_fails(tmp_path):

@@ -3,10 +3,14 @@ wrong-sign spring, optimality of the fitted spring, run-time mass changes."""
 
 from __future__ import annotations
 
+import threading
+import warnings
+
 import mujoco
 import numpy as np
 import pytest
 
+from adaptive_spring import experiment
 from adaptive_spring.experiment import Job, Scenario, run, run_batch
 from adaptive_spring.fit import fit_spring
 from adaptive_spring.model import Stand, model_path
@@ -94,7 +98,8 @@ def test_anti_spring_raises_energy():
     st.model.jnt_stiffness[st.knee_joint] = -f.k
     st.model.qpos_spring[st.knee_qpos] = f.alpha0
     stepper.advance(stepper.n_warm)
-    tau = np.array([stepper.tick()[8] for _ in range(base.window[1])])
+    col = experiment.COLUMN_INDEX["tau_motor"]
+    tau = np.array([stepper.tick()[col] for _ in range(base.window[1])])
     assert np.sum(tau**2) > 4 * np.sum(base.windowed("tau_motor") ** 2)
 
 
@@ -177,3 +182,47 @@ def test_batch_detects_divergence_and_attributes_it():
     res = run_batch([Job(Stand(), s) for s in scen], nthread=2)
     assert [r.status for r in res] == ["ok", "failed", "ok"]
     assert "BADQACC" in res[1].reason
+
+
+def test_chunked_rollout_is_bit_identical_whatever_the_chunk(monkeypatch):
+    """Chunks that split control ticks (and the warm-up/log boundary) carry the whole
+    state: the logs stay bit-identical to the plain loop."""
+    sc = Scenario(duration=3.0, warmup_min=1.0, timestep=0.0005)
+    ref = run(Stand(), sc, k=6.0, ref=-2.0)
+    for chunk in (777, 20, 1 << 15):
+        monkeypatch.setattr(experiment, "CHUNK_STEPS", chunk)
+        (fast,) = run_batch([Job(Stand(), sc, k=6.0, ref=-2.0)])
+        for col in ref.log:
+            assert np.array_equal(ref.log[col], fast.log[col]), (chunk, col)
+
+
+def test_mujoco_warnings_go_into_the_reason_not_the_console(tmp_path, monkeypatch, capfd):
+    monkeypatch.chdir(tmp_path)
+    sc = Scenario(m=1e6, duration=2.0)
+    plain = run(Stand(), sc)
+    (fast,) = run_batch([Job(Stand(), sc)])
+    for r in (plain, fast):
+        assert r.status == "failed"
+        assert "BADQACC" in r.reason and "Nan, Inf or huge value in QACC" in r.reason
+        assert "\n" not in r.reason and len(r.reason) < 400
+        assert np.all(np.isnan(r.log["alpha"])) or np.isnan(r.log["alpha"][-1])
+    out, err = capfd.readouterr()
+    assert "WARNING" not in out + err
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_overflowing_energy_fails_the_run():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        r = run(Stand(), Scenario(duration=2.0, K=1e308))
+    assert r.status == "failed" and "not a finite number" in r.reason
+    assert np.isnan(r.E)
+
+
+def test_a_cancelled_batch_stops_within_a_chunk():
+    cancel = threading.Event()
+    cancel.set()
+    with pytest.raises(experiment.Interrupted):
+        run_batch([Job(Stand(), Scenario(timestep=1e-6))], cancel=cancel)
+    with pytest.raises(experiment.Interrupted):
+        run(Stand(), Scenario(timestep=1e-6), cancel=cancel)
