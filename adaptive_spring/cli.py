@@ -214,6 +214,9 @@ def main(argv: list[str] | None = None) -> int:
     traceback only when ASPRING_DEBUG=1)."""
     global _signalled
     _signalled = False
+    experiment = sys.modules.get("adaptive_spring.experiment")
+    if experiment is not None:  # an earlier in-process call was interrupted
+        experiment.STOP.clear()
     debug = os.environ.get("ASPRING_DEBUG", "") not in ("", "0")
     previous = _install_signal_handlers()
     try:

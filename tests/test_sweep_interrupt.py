@@ -206,3 +206,24 @@ def test_malformed_check_reference_is_refused_before_simulating(tmp_path, case):
     assert len(lines) == 1 and lines[0].startswith("error: "), p.stderr
     assert len(lines[0]) < 400
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_just_after_done_leaves_one_consistent_set(tmp_path, sig):
+    out = tmp_path / "o"
+    one = sweep_config(tmp_path, "name: one\n" + SHORT + "variants: [{label: old}]\n")
+    assert run_sweep_cli(str(one), "--out", str(out)).returncode == 0
+    two = tmp_path / "two.yaml"
+    two.write_text("name: two\n" + SHORT + "variants: [{label: n1}, {label: n2, m: 5.0}]\n")
+    proc = start("sweep", str(two), "--out", str(out))
+    wait_for(proc, "done:")
+    err, took = interrupt(proc, sig)
+    assert proc.returncode in (0, 130), err
+    with open(out / "table.csv") as f:
+        labels = {r["label"] for r in csv.DictReader(f)}
+    assert labels in ({"old"}, {"n1", "n2"})
+    logs = {p.name.rsplit("_", 1)[0] for p in (out / "logs").iterdir()}
+    assert logs == labels
+    meta = (out / "metadata.json").read_text()
+    assert ('"name": "one"' in meta) == (labels == {"old"})
+    no_leftovers(out)
