@@ -187,24 +187,34 @@ BAD_REF = {
 }
 
 
+def _main_one_line(capsys, *args: str) -> str:
+    """The real CLI in-process (quicker than a subprocess per case): exit 2, one line."""
+    from adaptive_spring.cli import main
+
+    assert main(list(args)) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), lines
+    assert len(lines[0]) < 400
+    return lines[0]
+
+
 @pytest.mark.parametrize("case", sorted(BAD_OUT))
-def test_unusable_out_is_refused_before_simulating(tmp_path, case):
+def test_unusable_out_is_refused_before_simulating(tmp_path, capsys, monkeypatch, case):
+    monkeypatch.chdir(ROOT)
     out = BAD_OUT[case](tmp_path)
-    p = run_sweep_cli("configs/table1.yaml", "--out", str(out))
-    assert p.returncode == 2, p.stderr
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: --out"), p.stderr
+    line = _main_one_line(capsys, "sweep", "configs/table1.yaml", "--out", str(out))
+    assert line.startswith("error: --out")
     assert Path("/dev/null").is_char_device()
 
 
 @pytest.mark.parametrize("case", sorted(BAD_REF))
-def test_malformed_check_reference_is_refused_before_simulating(tmp_path, case):
+def test_malformed_check_reference_is_refused_before_simulating(
+    tmp_path, capsys, monkeypatch, case
+):
+    monkeypatch.chdir(ROOT)
     ref = tmp_path if BAD_REF[case] is None else _reference(tmp_path, BAD_REF[case])
-    p = run_sweep_cli("configs/table1.yaml", "--out", str(tmp_path / "o"), "--check", str(ref))
-    assert p.returncode == 2, p.stderr
-    lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), p.stderr
-    assert len(lines[0]) < 400
+    _main_one_line(capsys, "sweep", "configs/table1.yaml", "--out", str(tmp_path / "o"),
+                   "--check", str(ref))  # fmt: skip
     assert not (tmp_path / "o").exists()
 
 
