@@ -326,6 +326,7 @@ def log_rows(
     h_ref: np.ndarray | float,
     alpha_ref: np.ndarray | float,
     out: np.ndarray | None = None,
+    adr: np.ndarray | None = None,
 ) -> np.ndarray:
     """Log rows from sensor values and references: the one place that assembles them.
 
@@ -333,6 +334,7 @@ def log_rows(
       sensordata: (n, nsensordata) MuJoCo sensor values at the sample instants.
       t, h_ref, alpha_ref: (n,) or scalars: time (s), base-height and knee references.
       out: (n, len(LOG_COLUMNS)) array to fill, or None.
+      adr: the stand's ``_sensor_adr`` if already known (a per-tick caller saves it).
 
     Returns:
       (n, len(LOG_COLUMNS)) rows ordered as ``LOG_COLUMNS``. ``tau_spring`` is the
@@ -340,7 +342,7 @@ def log_rows(
       arithmetic as MuJoCo's ``qfrc_spring``.
     """
     rows = np.empty((sensordata.shape[0], len(LOG_COLUMNS))) if out is None else out
-    rows[:, _SENSOR_IDX] = sensordata[:, _sensor_adr(stand)]
+    rows[:, _SENSOR_IDX] = sensordata[:, _sensor_adr(stand) if adr is None else adr]
     rows[:, _COL["t"]] = t
     rows[:, _COL["h_ref"]] = h_ref
     rows[:, _COL["alpha_ref"]] = alpha_ref
@@ -370,6 +372,7 @@ class Stepper:
         self.n_warm = round(scenario.warmup * scenario.control_rate)
         self.tick_index = 0  # ticks since t = -warmup
         self._block_start = -1
+        self._adr = _sensor_adr(stand)
         reset(stand, scenario, self.time)
 
     @property
@@ -410,7 +413,7 @@ class Stepper:
         mujoco.mj_forward(m, d)  # sensors at t_i with the new reference
         row = np.empty(len(LOG_COLUMNS)) if out is None else out
         log_rows(st, d.sensordata[None], t=self.time, h_ref=h_ref, alpha_ref=alpha_ref,
-                 out=row[None])  # fmt: skip
+                 out=row[None], adr=self._adr)  # fmt: skip
         mujoco.mj_step(m, d, self.scenario.steps_per_tick)
         self.tick_index += 1
         return row
