@@ -49,22 +49,27 @@ def _err(msg: str) -> None:
 
 
 @app.command()
+@scenario_options(overrides=True)
 def sweep(
     config: Annotated[Path, typer.Argument(help="sweep YAML (see configs/table1.yaml)")],
-    out: Annotated[Path | None, typer.Option(help="output folder [results/<name>]")] = None,
+    out: Annotated[Path | None, typer.Option(help="output folder \\[results/<name>]")] = None,
     check: Annotated[
         Path | None, typer.Option(help="reference table.csv: exit 1 if ratio, k or alpha0 drift")
     ] = None,
     rtol: Annotated[float, typer.Option(help="relative tolerance for --check")] = 0.02,
     plots: Annotated[bool, typer.Option(help="write the PNG plots")] = True,
-    threads: Annotated[int | None, typer.Option(help="simulation threads [all cores]")] = None,
+    threads: Annotated[int | None, typer.Option(help="simulation threads \\[all cores]")] = None,
     quiet: Annotated[bool, typer.Option(help="no progress lines")] = False,
+    *,
+    scenario: dict,  # scenario fields given on the command line: they override the config
 ) -> None:
-    """Run every scenario: baseline, closed-form fit, spring re-run, refinement, table."""
+    """Run every scenario: baseline, closed-form fit, spring re-run, refinement, table.
+
+    Scenario options (--m, --T, --timestep, ...) override that field in every scenario."""
     # Fork the plot worker first, so matplotlib loads beside MuJoCo and the simulations.
     plotter = PlotWorker.start(preload="adaptive_spring.plots:warm_up") if plots else None
     try:
-        _sweep(config, out, check, rtol, threads, quiet, plotter)
+        _sweep(config, out, check, rtol, threads, quiet, plotter, scenario)
     finally:
         if plotter is not None:
             plotter.close()
@@ -78,6 +83,7 @@ def _sweep(
     threads: int | None,
     quiet: bool,
     plotter: PlotWorker | None,
+    overrides: dict,
 ) -> None:
     from adaptive_spring import plots as figures
     from adaptive_spring.config import load_config
@@ -97,7 +103,7 @@ def _sweep(
     if threads is not None and threads < 0:
         raise AspringError(f"--threads must be >= 0, got {threads}")
     t0 = time.perf_counter()
-    cfg = load_config(config)
+    cfg = load_config(config, overrides=overrides)
     # Everything that can be checked is checked before simulating.
     reference = read_table(check) if check is not None else None
     out_dir = out if out is not None else Path("results") / cfg.name

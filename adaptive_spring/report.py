@@ -140,7 +140,7 @@ def versions() -> dict:
     from importlib.metadata import PackageNotFoundError, version
 
     out = {"python": platform.python_version(), "platform": platform.platform()}
-    for pkg in ("aspring", "mujoco", "numpy", "pandas", "pydantic", "typer", "pyyaml",
+    for pkg in ("aspring", "mujoco", "numpy", "pydantic", "typer", "pyyaml",
                 "matplotlib", "pymavlink"):  # fmt: skip
         try:
             out[pkg] = version(pkg)

@@ -139,3 +139,28 @@ def test_command_line_overrides_apply_over_every_scenario_of_a_config(tmp_path):
         load_config(p, overrides={"mass": 1.0})
     with pytest.raises(ConfigError, match=r"variants\[0\]: duration=1 s is shorter"):
         load_config(p, overrides={"duration": 1.0})
+
+
+def test_sweep_options_are_the_schema_fields_as_overrides():
+    opts = _options(get_command(app).commands["sweep"])
+    for f in FIELDS:
+        assert opts[f.option].default is None, f.name  # unset: the config's value stands
+        assert f.help in opts[f.option].help and f.unit in opts[f.option].help
+
+
+def test_sweep_command_line_override_reaches_every_row(tmp_path):
+    import csv
+
+    from adaptive_spring.cli import main
+
+    p = tmp_path / "c.yaml"
+    p.write_text("name: c\nbase: {duration: 2.0, warmup_min: 1.0}\n"
+                 "variants: [{label: a}, {label: b, T: 0.94}]\n")  # fmt: skip
+    out = tmp_path / "out"
+    rc = main(["sweep", str(p), "--out", str(out), "--no-plots", "--quiet", "--A", "0.03"])
+    assert rc == 0
+    rows = list(csv.DictReader((out / "table.csv").open()))
+    assert [(r["label"], float(r["A"]), float(r["T"])) for r in rows] == [
+        ("a", 0.03, 1.88), ("b", 0.03, 0.94),
+    ]  # fmt: skip
+    assert main(["sweep", str(p), "--out", str(out), "--A", "nan"]) == 2
