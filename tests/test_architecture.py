@@ -1,0 +1,146 @@
+"""The package's import graph has no cycle, and ARCHITECTURE.md names only modules that exist.
+
+The graph counts every import, including the ones deferred into functions: a deferred
+import hides a cycle from Python's loader but not from the reader.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / "adaptive_spring"
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in PKG.rglob("*.py")}
+
+
+def _imports(name: str, path: Path, known: set[str]) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        targets: list[str] = []
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            targets = [f"{base}.{a.name}" for a in node.names] + [base]
+        for t in targets:
+            while t and t not in known:  # `from pkg import mod` or `import pkg.mod.attr`
+                t = t.rpartition(".")[0]
+            if t and t != name and not name.startswith(t + "."):
+                found.add(t)
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    mods = _modules()
+    known = set(mods)
+    return {n: _imports(n, p, known) for n, p in mods.items()}
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(n: str) -> list[str] | None:
+        state[n] = 1
+        stack.append(n)
+        for m in sorted(graph.get(n, ())):
+            if m.startswith(n + ".") and n.count(".") == 0:
+                continue  # the package imports its own submodules
+            if state.get(m) == 1:
+                return stack[stack.index(m) :] + [m]
+            if m not in state and (c := visit(m)):
+                return c
+        stack.pop()
+        state[n] = 2
+        return None
+
+    for n in sorted(graph):
+        if n not in state and (c := visit(n)):
+            return c
+    return None
+
+
+def test_cycle_finder_finds_a_cycle():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": set(), "c": {"a"}}) is None
+
+
+def test_no_import_cycle_in_the_package():
+    cycle = find_cycle(import_graph())
+    assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_library_never_imports_the_cli():
+    graph = import_graph()
+    cli = {n for n in graph if n.endswith("cli") or n.endswith("_cli") or ".cli" in n}
+    for n, deps in graph.items():
+        if n in cli or n.endswith("__main__"):
+            continue
+        assert not (deps & cli), f"{n} imports a command module: {sorted(deps & cli)}"
+
+
+def test_architecture_names_only_existing_modules():
+    text = (ROOT / "ARCHITECTURE.md").read_text()
+    names = set(re.findall(r"`(adaptive_spring(?:\.\w+)+|(?:adaptive_spring/)[\w/]+\.py)`", text))
+    assert names, "ARCHITECTURE.md names no module"
+    mods = _modules()
+    for n in names:
+        if n.endswith(".py"):
+            assert (ROOT / n).exists(), f"ARCHITECTURE.md names {n}, which does not exist"
+        else:
+            assert n in mods, f"ARCHITECTURE.md names {n}, which does not exist"
+
+
+def _closure(graph: dict[str, set[str]], start: str) -> set[str]:
+    seen, todo = set(), [start]
+    while todo:
+        n = todo.pop()
+        if n not in seen:
+            seen.add(n)
+            todo.extend(graph.get(n, ()))
+    return seen
+
+
+def _imports_mujoco(path: Path) -> bool:
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import) and any(
+            a.name.split(".")[0] == "mujoco" for a in node.names
+        ):
+            return True
+        if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "mujoco":
+            return True
+    return False
+
+
+def test_the_fit_path_never_imports_mujoco():
+    graph, mods = import_graph(), _modules()
+    for start in ("adaptive_spring.fit_report", "adaptive_spring.fit_cli"):
+        heavy = sorted(n for n in _closure(graph, start) if _imports_mujoco(mods[n]))
+        assert not heavy, f"{start} reaches mujoco through {heavy}"
+
+
+def test_layering_of_the_worker_and_the_protocol():
+    graph = import_graph()
+    assert not _closure(graph, "adaptive_spring.plotworker") & {
+        "adaptive_spring.plots", "adaptive_spring.sweep", "adaptive_spring.experiment",
+    }  # fmt: skip
+    bench = {n for n in graph if n.startswith("adaptive_spring.bench.")}
+    assert not (graph["adaptive_spring.bench.protocol"] & bench)
