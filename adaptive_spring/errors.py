@@ -36,3 +36,8 @@ def clip(value: object, limit: int = 80) -> str:
     text = repr(value) if not isinstance(value, str) else value
     text = text.replace("\n", "\\n").replace("\r", "\\r")
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class AdaptError(AspringError):
+    """The online estimator or the adjustment policy got settings or a sample it cannot
+    use (a non-finite sample, an empty or inverted range, a rate limit <= 0)."""
