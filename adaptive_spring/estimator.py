@@ -9,16 +9,17 @@ minimises the Joule energy ``sum((tau_required + k*(alpha - alpha0))**2)``, the 
 squares line ``tau_required ~ p*alpha + q`` (``k = -p``, ``alpha0 = -q/p``), the same
 problem ``aspring fit`` solves offline (:mod:`adaptive_spring.fit`).
 
-Cycles: a causal detector (:class:`CycleDetector`) closes a cycle at each upward crossing
-of the angle through its running centre, with hysteresis. The estimate is published when
-a cycle closes; samples enter the least squares only as whole accepted cycles, so every
-phase of the motion weighs the same and the estimate is comparable with the offline fit
-over whole cycles.
+Cycles: a causal detector (:class:`CycleDetector`) finds the angle's turning points
+with hysteresis; a half cycle runs from one to the next, a cycle from trough to trough.
+Samples enter the least squares only as whole accepted half cycles, and the estimate is
+published at each trough, so every phase of the motion weighs the same and the estimate
+is comparable with the offline fit over whole cycles.
 
 Guards (each is a field of :class:`EstimatorConfig`):
 
-- excitation: a cycle whose angle peak-to-peak is below ``min_ptp`` is not used; an angle
-  at rest closes no cycle at all, so nothing is updated while it does not move;
+- excitation: a half cycle whose angle swing is below ``min_ptp`` is not used; an angle
+  at rest (or drifting one way) gives no turning point at all, so nothing is updated
+  while it does not move;
 - steadiness: half cycles are used only once ``confirm_halves`` of them in a row each
   last within ``period_tol`` of the one before (and ``min_period_s/2`` to
   ``max_period_s/2``); then the held ones enter too. This keeps the drop onto the leg
@@ -43,7 +44,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -56,9 +57,8 @@ class EstimatorConfig:
 
     dt: control sample period, s. method: "window" or "rls". window_cycles: whole cycles
     in the sliding window. forgetting: RLS forgetting factor per sample, in (0, 1].
-    min_ptp: excitation threshold, rad (angle peak-to-peak over a cycle). hysteresis:
-    crossing band, fraction of the last cycle's half peak-to-peak. center_tau_s: time
-    constant of the running angle centre, s. min_period_s, max_period_s: cycle lengths
+    min_ptp: excitation threshold, rad (angle swing of a half cycle). hysteresis:
+    turning-point band, fraction of the last swing. min_period_s, max_period_s: cycle lengths
     accepted, s. period_tol: relative change of a half cycle's length from the one before still
     called steady. outlier_sigma, outlier_floor (N*m): gross
     outlier gate. step_factor, step_floor (N*m): stick-slip step detector.
@@ -68,9 +68,8 @@ class EstimatorConfig:
     method: str = "window"
     window_cycles: int = 4
     forgetting: float = 0.998
-    min_ptp: float = 0.02
-    hysteresis: float = 0.2
-    center_tau_s: float = 1.0
+    min_ptp: float = 0.05
+    hysteresis: float = 0.25
     min_period_s: float = 0.4
     max_period_s: float = 20.0
     period_tol: float = 0.35
@@ -85,7 +84,7 @@ class EstimatorConfig:
         def bad(name: str, why: str) -> AdaptError:
             return AdaptError(f"estimator {name} = {getattr(self, name)!r}: {why}")
 
-        for name in ("dt", "min_ptp", "center_tau_s", "min_period_s", "max_period_s",
+        for name in ("dt", "min_ptp", "min_period_s", "max_period_s",
                      "period_tol", "outlier_sigma", "step_factor"):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -164,16 +163,16 @@ class Stats:
 
 @dataclass(frozen=True)
 class Estimate:
-    """The estimate published when a cycle closes.
+    """The estimate published at a trough.
 
-    cycle: index of the accepted cycle (from 0); sample: index of the sample that closed
-    it (the first sample of the next cycle); k, alpha0: the unconstrained optimum (k may
-    be <= 0 for a task no passive spring helps; alpha0 NaN when k = 0 or the fit is
-    degenerate); stats: the sufficient statistics behind it (for the policy's
-    constrained optimum); ref: the angle reference of ``stats.x``, rad; period_s and
-    ptp: the cycle's length, s, and angle peak-to-peak, rad; steps: stick-slip steps
-    seen in the cycle; outliers: samples of the cycle left out; cycle_k, cycle_alpha0:
-    the fit of this cycle alone.
+    cycle: index (from 0) of the last whole cycle of accepted data (accepted half cycles
+    // 2 - 1); sample: the sample at which it is published (the one that confirms the
+    trough). k, alpha0: the unconstrained optimum (k <= 0 for a task no passive spring
+    helps; alpha0 NaN when the fit is degenerate). stats: the sufficient statistics
+    behind it (for the policy's constrained optimum); ref: the angle reference of
+    ``stats``' x, rad. period_s, ptp: length (s) and largest swing (rad) of the last
+    two accepted half cycles; steps: stick-slip steps in them; outliers: samples of
+    them left out; cycle_k, cycle_alpha0: the fit of those two half cycles alone.
     """
 
     cycle: int
@@ -199,53 +198,54 @@ def spring_of(stats: Stats, *, ref: float) -> tuple[float, float]:
 
 
 class CycleDetector:
-    """Causal half-cycle detector on the angle. ``c`` is the running centre (first-order
-    filter, time constant ``center_tau_s``) and ``h`` the band: ``hysteresis`` times the
-    last half-cycle's peak-to-peak, at least ``min_ptp/2``. A "down" event is the first
-    sample below ``c - h``, an "up" event the first sample above ``c + h`` after a down
-    event; a whole cycle runs from one up event to the next. An angle at rest gives no
-    event at all."""
+    """Causal detector of the angle's turning points (a zig-zag filter, no centre line).
+
+    It tracks the highest and lowest angle since the last turning point; a peak is
+    confirmed once the angle has fallen ``h`` below the highest, a trough once it has
+    risen ``h`` above the lowest, where ``h`` is ``hysteresis`` times the last swing
+    (peak to trough), at least ``min_ptp/2``. A half cycle runs from one turning point
+    to the next, a whole cycle from trough to trough. An angle at rest, or one that only
+    drifts one way (a hold), confirms nothing.
+    """
 
     def __init__(self, *, config: EstimatorConfig) -> None:
         self.cfg = config
-        self._g = 1.0 - math.exp(-config.dt / config.center_tau_s)
-        self._c: float | None = None
         self._h = config.min_ptp / 2
-        self._armed = False
-        self._lo = math.inf
-        self._hi = -math.inf
+        self._mode: str | None = None  # "down" after a peak, "up" after a trough
+        self._hi, self._lo = (0, -math.inf), (0, math.inf)  # (index, angle)
+        self._last_ext: float | None = None
 
-    def update(self, alpha: float) -> tuple[str, float] | None:
-        """Feed one sample; return ``(event, ptp)`` when this sample is a "down" or "up"
-        event (it then starts the next half cycle; ptp, rad, is the angle's peak-to-peak
-        over the half cycle that ended), else None."""
-        if self._c is None:
-            self._c = alpha
-        self._c += self._g * (alpha - self._c)
-        low, high = alpha < self._c - self._h, alpha > self._c + self._h
-        event = None
-        if not self._armed and low:
-            event, self._armed = "down", True
-        elif self._armed and high:
-            event, self._armed = "up", False
-        if event is None:
-            self._lo, self._hi = min(self._lo, alpha), max(self._hi, alpha)
+    def update(self, alpha: float, *, i: int) -> tuple[str, int, float] | None:
+        """Feed sample ``i``; return ``(kind, index, swing)`` when it confirms a turning
+        point: kind "peak" or "trough", index its sample, swing (rad) its distance from
+        the previous turning point (NaN for the first one)."""
+        if alpha > self._hi[1]:
+            self._hi = (i, alpha)
+        if alpha < self._lo[1]:
+            self._lo = (i, alpha)
+        if self._mode != "down" and self._hi[1] - alpha > self._h:
+            kind, (j, v), self._mode, self._lo = "peak", self._hi, "down", (i, alpha)
+        elif self._mode != "up" and alpha - self._lo[1] > self._h:
+            kind, (j, v), self._mode, self._hi = "trough", self._lo, "up", (i, alpha)
+        else:
             return None
-        ptp = self._hi - self._lo
-        self._h = max(self.cfg.min_ptp / 2, self.cfg.hysteresis * ptp / 2)
-        self._lo = self._hi = alpha
-        return event, ptp
+        swing = abs(v - self._last_ext) if self._last_ext is not None else math.nan
+        self._last_ext = v
+        if math.isfinite(swing):
+            self._h = max(self.cfg.min_ptp / 2, self.cfg.hysteresis * swing)
+        return kind, j, swing
 
 
 @dataclass
 class _Segment:
     start: int
-    x: list[float] = field(default_factory=list)
-    y: list[float] = field(default_factory=list)
-    used: list[bool] = field(default_factory=list)
+    end: int
+    x: np.ndarray
+    y: np.ndarray
+    used: np.ndarray
+    swing: float
+    kind: str  # the turning point that ends it
     steps: int = 0
-    end: int = 0
-    ptp: float = 0.0
     committed: bool = False
 
 
@@ -259,17 +259,17 @@ class SpringEstimator:
         if e is not None:  # a cycle closed: e.k, e.alpha0, e.stats
             ...
 
-    Samples are kept per half cycle (between a down and an up event of
-    :class:`CycleDetector`); an accepted half cycle enters the least squares whole.
-    The window holds the last ``2*window_cycles`` half cycles, so once full it is
-    ``window_cycles`` whole cycles; the half cycle from the start of the motion to its
-    first up event is used too (it is data the whole-cycle count would otherwise throw
-    away, see ``docs/adapt.md``). An estimate is published at each up event after an
-    accepted half cycle.
+    Samples are kept per half cycle (between turning points of :class:`CycleDetector`);
+    an accepted half cycle enters the least squares whole. The window holds the last
+    ``2*window_cycles`` half cycles, so once full it is ``window_cycles`` whole cycles;
+    before that it also holds the half cycle from the start of the motion to its first
+    trough (data a whole-cycle count would throw away; ``docs/adapt.md`` measures what it
+    is worth). An estimate is published at each trough that closes an accepted half
+    cycle; its ``cycle`` is the index of the last whole cycle of accepted data.
 
-    ``estimate`` is the latest :class:`Estimate` or None; ``estimates`` all of them, one
-    per published cycle. With ``keep_history``, ``history`` keeps the (x, y) samples of
-    each accepted half cycle, in order (for a batch reference).
+    ``estimate`` is the latest :class:`Estimate` or None; ``estimates`` all of them.
+    With ``keep_history``, ``history`` keeps the (x, y) samples of each accepted half
+    cycle, in order (for a batch reference).
     """
 
     def __init__(self, *, config: EstimatorConfig | None = None, keep_history: bool = False):
@@ -281,15 +281,18 @@ class SpringEstimator:
         self.n_samples = 0
         self.keep_history = keep_history
         self.history: list[tuple[np.ndarray, np.ndarray]] = []
-        self._seg: _Segment | None = None
-        self._run: deque[_Segment] = deque(maxlen=self.cfg.confirm_halves)  # agreeing halves
+        self._buf_start = 0  # sample index of _bx[0]
+        self._bx: list[float] = []
+        self._by: list[float] = []
+        self._bu: list[bool] = []
+        self._run: deque[_Segment] = deque(maxlen=self.cfg.confirm_halves)
         self._recent: deque[_Segment] = deque(maxlen=2)  # last two accepted half cycles
         self._window: deque[Stats] = deque(maxlen=2 * self.cfg.window_cycles)
         self._rls = Stats()
         self._fresh = False  # a half cycle was accepted since the last estimate
+        self._n_halves = 0  # accepted half cycles so far
         self._scale: float | None = None  # robust residual scale, N*m
         self._step_scale: float | None = None  # median |d tau_required|, N*m
-        self._last_y: float | None = None
 
     def update(
         self, *, alpha: float, tau_motor: float, k_installed: float = 0.0,
@@ -313,61 +316,60 @@ class SpringEstimator:
         y = tau_motor - k_installed * (alpha - alpha0_installed) if k_installed else tau_motor
         if self.ref is None:
             self.ref = float(alpha)
-        ev = self.detector.update(alpha)
-        out = None
-        if ev is not None:
-            if self._seg is not None:
-                self._seg.end, self._seg.ptp = i, ev[1]
-                self._close(self._seg)
-            if ev[0] == "up" and self._fresh:
-                out = self._publish(end=i)
-            self._seg = None
-        if self._seg is None:
-            self._seg = _Segment(start=i)
-            self._last_y = None
-        self._add(self._seg, x=alpha - self.ref, y=y)
-        return out
+        self._add(x=alpha - self.ref, y=y)
+        ev = self.detector.update(alpha, i=i)
+        if ev is None:
+            return None
+        kind, j, swing = ev
+        cut = j - self._buf_start
+        seg = _Segment(
+            start=self._buf_start, end=j, x=np.asarray(self._bx[:cut]),
+            y=np.asarray(self._by[:cut]), used=np.asarray(self._bu[:cut], dtype=bool),
+            swing=swing, kind=kind,
+        )  # fmt: skip
+        del self._bx[:cut], self._by[:cut], self._bu[:cut]
+        self._buf_start = j
+        self._close(seg)
+        if kind == "trough" and self._fresh:
+            return self._publish(end=i)
+        return None
 
     # -- per sample ----------------------------------------------------------------------
-    def _add(self, c: _Segment, *, x: float, y: float) -> None:
+    def _add(self, *, x: float, y: float) -> None:
         use = True
         e = self.estimate
         if e is not None and self._scale is not None and math.isfinite(e.alpha0):
             r = y - (-e.k * x + e.k * (e.alpha0 - self.ref))
             use = abs(r) <= self.cfg.outlier_sigma * self._scale + self.cfg.outlier_floor
-        if self._last_y is not None and self._step_scale is not None:
-            if abs(y - self._last_y) > max(self.cfg.step_factor * self._step_scale,
-                                           self.cfg.step_floor):  # fmt: skip
-                c.steps += 1
-        self._last_y = y
-        c.x.append(x)
-        c.y.append(y)
-        c.used.append(use)
+        self._bx.append(x)
+        self._by.append(y)
+        self._bu.append(use)
 
     # -- per half cycle ------------------------------------------------------------------
     def _close(self, c: _Segment) -> None:
         cfg = self.cfg
         n = c.end - c.start
+        if self._step_scale is not None and n > 1:
+            jumps = np.abs(np.diff(c.y))
+            c.steps = int(np.sum(jumps > max(cfg.step_factor * self._step_scale,
+                                             cfg.step_floor)))  # fmt: skip
         ok = (cfg.min_period_s / 2 <= n * cfg.dt <= cfg.max_period_s / 2
-              and c.ptp >= cfg.min_ptp)  # fmt: skip
+              and c.swing >= cfg.min_ptp and c.used.any())  # fmt: skip
         if not ok:
             self._run.clear()
             return
-        # Duration only: the two halves of a cycle differ in peak-to-peak whenever the
-        # centre lags, so their amplitudes are not compared.
         p = self._run[-1] if self._run else None
         if p is None or abs(n - (p.end - p.start)) > cfg.period_tol * (p.end - p.start):
             self._run.clear()
         self._run.append(c)
-        if len(self._run) >= cfg.confirm_halves:
+        if len(self._run) >= cfg.confirm_halves or (self._run[0].committed):
             for seg in self._run:
                 if not seg.committed:
                     self._commit(seg)
 
     def _commit(self, c: _Segment) -> None:
         cfg = self.cfg
-        used = np.asarray(c.used)
-        x, y = np.asarray(c.x)[used], np.asarray(c.y)[used]
+        x, y = c.x[c.used], c.y[c.used]
         if cfg.method == "window":
             self._window.append(Stats.of(x, y))
         else:
@@ -377,6 +379,7 @@ class SpringEstimator:
         if self.keep_history:
             self.history.append((x.copy(), y.copy()))
         c.committed = True
+        self._n_halves += 1
         self._recent.append(c)
         self._fresh = True
 
@@ -391,8 +394,8 @@ class SpringEstimator:
             total = self._rls
         k, a0 = spring_of(total, ref=self.ref)
         segs = list(self._recent)
-        x = np.concatenate([np.asarray(s.x)[np.asarray(s.used)] for s in segs])
-        y = np.concatenate([np.asarray(s.y)[np.asarray(s.used)] for s in segs])
+        x = np.concatenate([s.x[s.used] for s in segs])
+        y = np.concatenate([s.y[s.used] for s in segs])
         ck, ca0 = spring_of(Stats.of(x, y), ref=self.ref)
         # Robust scales for the next cycle's guards: residual MAD and median step.
         if math.isfinite(a0) and y.size:
@@ -401,10 +404,10 @@ class SpringEstimator:
         if y.size > 2:
             self._step_scale = float(np.median(np.abs(np.diff(y))))
         self.estimate = Estimate(
-            cycle=len(self.estimates), sample=end, k=k, alpha0=a0, stats=total,
+            cycle=self._n_halves // 2 - 1, sample=end, k=k, alpha0=a0, stats=total,
             ref=self.ref, period_s=(segs[-1].end - segs[0].start) * cfg.dt,
-            ptp=max(s.ptp for s in segs), steps=sum(s.steps for s in segs),
-            outliers=sum(len(s.used) - int(np.sum(s.used)) for s in segs),
+            ptp=max(s.swing for s in segs), steps=sum(s.steps for s in segs),
+            outliers=sum(int(s.used.size - s.used.sum()) for s in segs),
             cycle_k=ck, cycle_alpha0=ca0,
         )  # fmt: skip
         self.estimates.append(self.estimate)

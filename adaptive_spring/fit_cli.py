@@ -18,6 +18,15 @@ import typer
 from adaptive_spring import fit_report
 from adaptive_spring.constants import K_JOULE
 from adaptive_spring.energy import MOTOR_GEAR, MOTOR_KT, MOTOR_R
+from adaptive_spring.log_options import (
+    AngleCol,
+    Dt,
+    NegateTorque,
+    TimeCol,
+    TorqueCol,
+    VelocityCol,
+    read_options,
+)
 
 
 def fit(
@@ -26,23 +35,12 @@ def fit(
         str | None,
         typer.Option(help="sample window START:END (END excluded) \\[auto: whole steady cycles]"),
     ] = None,
-    angle_col: Annotated[str | None, typer.Option(help="angle column, rad \\[auto]")] = None,
-    torque_col: Annotated[
-        str | None, typer.Option(help="motor torque column, N*m \\[auto]")
-    ] = None,
-    time_col: Annotated[str | None, typer.Option(help="time column, s \\[auto]")] = None,
-    velocity_col: Annotated[
-        str | None,
-        typer.Option(
-            help="angular velocity column, rad/s (electrical model) \\[auto, else d(alpha)/dt]"
-        ),
-    ] = None,
-    dt: Annotated[
-        float | None, typer.Option(help="sample period, s, for a log without a time column")
-    ] = None,
-    negate_torque: Annotated[
-        bool, typer.Option("--negate-torque", help="the log's torque has the opposite sign")
-    ] = False,
+    angle_col: AngleCol = None,
+    torque_col: TorqueCol = None,
+    time_col: TimeCol = None,
+    velocity_col: VelocityCol = None,
+    dt: Dt = None,
+    negate_torque: NegateTorque = False,
     k: Annotated[
         float | None, typer.Option("--k", help="fixed stiffness, N*m/rad: fit alpha0 only")
     ] = None,
@@ -93,8 +91,8 @@ def fit(
         ),
         with_log=with_log,
         with_window=with_window,
-        angle_col=angle_col, torque_col=torque_col, time_col=time_col,
-        velocity_col=velocity_col, dt=dt, negate_torque=negate_torque,
+        **read_options(angle_col=angle_col, torque_col=torque_col, time_col=time_col,
+                       velocity_col=velocity_col, dt=dt, negate_torque=negate_torque),
     )  # fmt: skip
     if plot is not None:
         fit_report.plot_fit(log=run.log, r=run.report, path=plot)
