@@ -8,9 +8,11 @@ while the log was recorded (default none): the torque the task needs is rebuilt 
 torque with ``aspring fit``'s automatic whole-cycle window. ``fixed_k`` estimates alpha0
 only, for that stiffness (offline: ``aspring fit --k``).
 
-Convergence: the estimate after cycle ``i`` is within ``K_TOL`` (5 %) in k and
-``ALPHA0_TOL`` (0.05 rad) in alpha0 of the offline fit; ``cycles_to_converge`` is the
-number of estimates up to the first one from which on every estimate is within, or None.
+Cycles: an estimate's ``cycle`` is the index (from 0) of the last whole cycle of data
+in it (:class:`adaptive_spring.estimator.Estimate`), so "after 3 cycles" is ``cycle ==
+2``. Convergence: an estimate within ``K_TOL`` (5 %) in k and ``ALPHA0_TOL`` (0.05 rad)
+in alpha0 of the offline fit; ``cycles_to_converge`` is ``cycle + 1`` of the first
+estimate from which on every estimate is within, or None.
 """
 
 from __future__ import annotations
@@ -60,12 +62,13 @@ def _close(e: dict, o: dict, *, k_tol: float, a_tol: float) -> bool:
 
 def cycles_to_converge(estimates: list[dict], offline: dict, *, k_tol: float = K_TOL,
                        a_tol: float = ALPHA0_TOL) -> int | None:  # fmt: skip
-    """Number of estimates up to the first one from which on all are within tolerance."""
+    """Whole cycles of data (``cycle + 1``) of the first estimate from which on every
+    estimate is within tolerance of ``offline``; None if the last one is not."""
     n = None
-    for i in range(len(estimates) - 1, -1, -1):
-        if not _close(estimates[i], offline, k_tol=k_tol, a_tol=a_tol):
+    for e in reversed(estimates):
+        if not _close(e, offline, k_tol=k_tol, a_tol=a_tol):
             break
-        n = i + 1
+        n = e["cycle"] + 1
     return n
 
 

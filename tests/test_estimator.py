@@ -1,0 +1,162 @@
+"""The online spring estimator on synthetic logs: it converges to the truth, agrees with a
+plain batch least squares on the same samples and weights, and updates nothing while
+the angle does not move."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from adapt_helpers import synthetic
+
+from adaptive_spring.errors import AdaptError
+from adaptive_spring.estimator import SpringEstimator, Stats, default_config
+
+
+def feed(est: SpringEstimator, alpha, tau, **spring) -> None:
+    for a, t in zip(alpha.tolist(), tau.tolist(), strict=True):
+        est.update(alpha=a, tau_motor=t, **spring)
+
+
+@pytest.mark.parametrize("method, setting", [("window", 20), ("rls", 0.9997)])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_converges_to_truth_with_noise_and_stick_slip(method, setting, seed):
+    # Stick-slip steps are not white: they average out only over many cycles, so the
+    # memory is long here (20 cycles; RLS 1/(1 - lambda) = 3333 samples, 18 cycles).
+    alpha, tau = synthetic(k=8.0, a0=-2.2, seed=seed, n_cycles=40, amp=0.3, steps=1.5)
+    key = "window_cycles" if method == "window" else "forgetting"
+    est = SpringEstimator(config=default_config(method=method, **{key: setting}))
+    feed(est, alpha, tau)
+    assert len(est.estimates) >= 35
+    e = est.estimate
+    assert e.k == pytest.approx(8.0, rel=0.05)
+    assert e.alpha0 == pytest.approx(-2.2, abs=0.06)
+    assert sum(x.steps for x in est.estimates) > 40  # the steps were seen
+
+
+@pytest.mark.parametrize("method", ["window", "rls"])
+def test_converges_quickly_on_noise_alone(method):
+    alpha, tau = synthetic(k=12.0, a0=-1.9, seed=8, n_cycles=6, steps=0.0, noise=0.5)
+    est = SpringEstimator(config=default_config(method=method))
+    feed(est, alpha, tau)
+    for e in est.estimates[1:]:  # from the second estimate (2 whole cycles) on
+        assert e.k == pytest.approx(12.0, rel=0.02)
+        assert e.alpha0 == pytest.approx(-1.9, abs=0.02)
+
+
+def _lstsq(x: np.ndarray, y: np.ndarray, w: np.ndarray | None = None) -> tuple[float, float]:
+    w = np.ones_like(x) if w is None else w
+    A = np.column_stack([x, np.ones_like(x)]) * np.sqrt(w)[:, None]
+    (p, q), *_ = np.linalg.lstsq(A, y * np.sqrt(w), rcond=None)
+    return -p, -q / p
+
+
+@pytest.mark.parametrize("window_cycles", [1, 2, 4])
+def test_window_equals_batch_least_squares(window_cycles):
+    alpha, tau = synthetic(seed=3, n_cycles=9)
+    est = SpringEstimator(config=default_config(window_cycles=window_cycles),
+                          keep_history=True)  # fmt: skip
+    n_at = {}
+    for a, t in zip(alpha.tolist(), tau.tolist(), strict=True):
+        e = est.update(alpha=a, tau_motor=t)
+        if e is not None:
+            n_at[e.cycle] = len(est.history)  # half cycles accepted when it is published
+    e = est.estimate
+    n = n_at[e.cycle]
+    halves = est.history[max(0, n - 2 * window_cycles) : n]
+    x = np.concatenate([h[0] for h in halves])
+    y = np.concatenate([h[1] for h in halves])
+    k, d = _lstsq(x, y)
+    assert e.k == pytest.approx(k, rel=1e-9)
+    assert e.alpha0 == pytest.approx(est.ref + d, abs=1e-9)
+
+
+def test_rls_equals_exponentially_weighted_batch():
+    lam = 0.997
+    alpha, tau = synthetic(seed=4, n_cycles=7)
+    est = SpringEstimator(config=default_config(method="rls", forgetting=lam),
+                          keep_history=True)  # fmt: skip
+    n = 0
+    for a, t in zip(alpha.tolist(), tau.tolist(), strict=True):
+        if est.update(alpha=a, tau_motor=t) is not None:
+            n = len(est.history)
+    x = np.concatenate([h[0] for h in est.history[:n]])
+    y = np.concatenate([h[1] for h in est.history[:n]])
+    w = lam ** np.arange(x.size - 1, -1, -1, dtype=float)
+    k, d = _lstsq(x, y, w)
+    assert est.estimate.k == pytest.approx(k, rel=1e-9)
+    assert est.estimate.alpha0 == pytest.approx(est.ref + d, abs=1e-9)
+
+
+def test_installed_spring_is_added_back():
+    alpha, tau = synthetic(seed=5)
+    ki, ai = 6.0, -2.5
+    tau_motor = tau + ki * (alpha - ai)  # the motor gives what the spring does not
+    a = SpringEstimator()
+    b = SpringEstimator()
+    feed(a, alpha, tau)
+    feed(b, alpha, tau_motor, k_installed=ki, alpha0_installed=ai)
+    assert b.estimate.k == pytest.approx(a.estimate.k, rel=1e-9)
+    assert b.estimate.alpha0 == pytest.approx(a.estimate.alpha0, abs=1e-9)
+
+
+def test_no_update_while_the_angle_is_constant():
+    est = SpringEstimator()
+    rng = np.random.default_rng(0)
+    for t in (rng.standard_normal(5000) * 5).tolist():
+        assert est.update(alpha=-0.7, tau_motor=t) is None
+    assert est.estimate is None and est.estimates == []
+
+
+def test_no_update_below_the_excitation_threshold():
+    alpha, tau = synthetic(amp=0.01, noise=0.0, steps=0.0)  # 0.02 rad swing < min_ptp
+    est = SpringEstimator()
+    feed(est, alpha, tau)
+    assert est.estimates == []
+
+
+def test_hold_then_motion_starts_estimating_only_after_motion():
+    alpha, tau = synthetic(hold_s=5.0, seed=6)
+    est = SpringEstimator()
+    feed(est, alpha, tau)
+    assert est.estimates and min(e.sample for e in est.estimates) > 500
+
+
+def test_gross_outlier_is_left_out():
+    alpha, tau = synthetic(seed=7, steps=0.0, n_cycles=8)
+    spiked = tau.copy()
+    spiked[900] += 60.0  # a touchdown spike
+    a, b = SpringEstimator(), SpringEstimator()
+    feed(a, alpha, tau)
+    feed(b, alpha, spiked)
+    assert sum(e.outliers for e in b.estimates) >= 1
+    assert b.estimate.k == pytest.approx(a.estimate.k, rel=1e-3)
+
+
+def test_stats_cost_is_the_sum_of_squares():
+    rng = np.random.default_rng(1)
+    x, y = rng.standard_normal(50), rng.standard_normal(50)
+    s = Stats.of(x, y)
+    for k, d in ((0.0, 0.0), (3.0, -1.2), (8.0, 2.5)):
+        assert s.cost(k=k, d=d) == pytest.approx(float(np.sum((y + k * (x - d)) ** 2)))
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("dt", 0.0), ("dt", math.nan), ("method", "kalman"), ("window_cycles", 0),
+     ("forgetting", 0.0), ("forgetting", 1.5), ("min_ptp", -1.0), ("max_period_s", 0.1),
+     ("confirm_halves", 0), ("hysteresis", math.inf)],
+)  # fmt: skip
+def test_bad_settings_are_refused(field, value):
+    with pytest.raises(AdaptError, match=field):
+        default_config(**{field: value})
+
+
+@pytest.mark.parametrize("name", ["alpha", "tau_motor", "k_installed", "alpha0_installed"])
+def test_non_finite_sample_is_refused(name):
+    est = SpringEstimator()
+    kw = dict(alpha=-0.7, tau_motor=-10.0, k_installed=0.0, alpha0_installed=0.0)
+    kw[name] = math.nan
+    with pytest.raises(AdaptError, match=f"{name} = nan"):
+        est.update(**kw)
