@@ -25,7 +25,9 @@ Guards (each is a field of :class:`EstimatorConfig`):
   ``max_period_s/2``); then the held ones enter too. This keeps the drop onto the leg
   and its bounce out (half periods that alternate, or below the bounce's);
 - gross outliers: a sample whose residual against the current estimate exceeds
-  ``outlier_sigma`` robust standard deviations (plus ``outlier_floor``) is left out;
+  ``outlier_sigma`` robust standard deviations (plus ``outlier_floor``) is left out,
+  unless more than ``outlier_frac`` of its half cycle is: that is a change of the task
+  (a new load), which the estimate must follow;
 - stick-slip steps: a one-sample jump of ``tau_required`` larger than ``step_factor``
   times its median step (and ``step_floor``) is counted in the cycle's ``steps``; the
   samples stay in (the motor does supply that torque), the policy asks for confirmation
@@ -76,6 +78,7 @@ class EstimatorConfig:
     confirm_halves: int = 3
     outlier_sigma: float = 6.0
     outlier_floor: float = 1.0
+    outlier_frac: float = 0.1
     step_factor: float = 8.0
     step_floor: float = 0.5
 
@@ -89,7 +92,7 @@ class EstimatorConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise bad(name, "must be a positive finite number")
-        for name in ("outlier_floor", "step_floor", "hysteresis"):
+        for name in ("outlier_floor", "step_floor", "hysteresis", "outlier_frac"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise bad(name, "must be a finite number >= 0")
@@ -349,6 +352,9 @@ class SpringEstimator:
     def _close(self, c: _Segment) -> None:
         cfg = self.cfg
         n = c.end - c.start
+        if n and (n - int(c.used.sum())) > cfg.outlier_frac * n:
+            # So many "outliers" are not outliers: the task changed under the estimate.
+            c.used[:] = True
         if self._step_scale is not None and n > 1:
             jumps = np.abs(np.diff(c.y))
             c.steps = int(np.sum(jumps > max(cfg.step_factor * self._step_scale,

@@ -160,3 +160,21 @@ def test_non_finite_sample_is_refused(name):
     kw[name] = math.nan
     with pytest.raises(AdaptError, match=f"{name} = nan"):
         est.update(**kw)
+
+
+@pytest.mark.parametrize("method, setting, within", [("window", 4, 5.5), ("rls", 0.998, 9.5)])
+def test_follows_a_task_change(method, setting, within):
+    # k 8 -> 11, alpha0 -2.2 -> -2.5 after 10 cycles: the torque jumps by ~8 N*m, which
+    # the outlier gate must not lock out. The window forgets the old task after its
+    # 4 cycles; RLS with the same steady noise (0.998) keeps a tail for longer.
+    a1, t1 = synthetic(k=8.0, a0=-2.2, n_cycles=10, seed=1, steps=0.0, amp=0.3)
+    a2, t2 = synthetic(k=11.0, a0=-2.5, n_cycles=12, seed=2, steps=0.0, amp=0.3, hold_s=0)
+    key = "window_cycles" if method == "window" else "forgetting"
+    est = SpringEstimator(config=default_config(method=method, **{key: setting}))
+    feed(est, np.r_[a1, a2], np.r_[t1, t2])
+    after = [e for e in est.estimates if e.sample >= a1.size]
+    ok = [abs(e.k / 11 - 1) <= 0.05 and abs(e.alpha0 + 2.5) <= 0.05 for e in after]
+    assert all(ok[ok.index(True):])
+    first = after[ok.index(True)]
+    assert (first.sample - a1.size) * 0.01 / 1.88 <= within
+    assert after[-1].k == pytest.approx(11.0, rel=0.01)
