@@ -10,6 +10,9 @@ estimator's default (docs/adapt.md, "Why a window of whole cycles").
    estimate is within 5 % / 0.05 rad of the new truth and stays, and the error spread in
    the steady part before the change.
 3. Cost per control sample.
+4. Estimator + policy (fixed k = the offline k to 0.1 N*m/rad, starting at alpha0 = -2.0
+   rad) over each Gazebo log: the settled alpha0 against `aspring fit --k`, the cycle
+   at which the goal is set, the number of goal changes and the adjustment energy.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ from adapt_helpers import synthetic  # noqa: E402
 from adaptive_spring import fit_report  # noqa: E402
 from adaptive_spring.estimator import SpringEstimator, default_config  # noqa: E402
 from adaptive_spring.logs import read_log  # noqa: E402
+from adaptive_spring.policy import SpringPolicy, adjust_energy  # noqa: E402
+from adaptive_spring.policy import default_config as policy_config  # noqa: E402
 
 STEPS = 0.3  # N*m, stick-slip step of the tracking case
 METHODS = [("window", 2), ("window", 3), ("window", 4), ("window", 6),
@@ -107,7 +112,33 @@ def cost() -> None:
               f"({len(al)} samples)")
 
 
+def closed_loop() -> None:
+    print("4. Estimator + fixed-k policy over the Gazebo logs (start alpha0 = -2.0 rad)")
+    for s in ("baseline", "amp", "high", "freq_high"):
+        path = ROOT / "tests" / "data" / "gazebo" / f"Without_spring_{s}.csv"
+        log = read_log(path)
+        k = round(fit_report.fit_file(path).report["k"], 1)
+        want = fit_report.fit_file(path, k=k).report["alpha0"]
+        lo = min(-2.8, want - 0.1)
+        hi = max(-1.6, want + 0.1)  # freq_high's optimum (-1.44) lies above -1.6
+        pol = SpringPolicy(config=policy_config(ref_range=(lo, hi)), k0=k, alpha0_0=-2.0)
+        est = SpringEstimator()
+        E, goals, first, prev = 0.0, 0, None, pol.goal_alpha0
+        for a, t in zip(log.alpha.tolist(), log.tau.tolist(), strict=True):
+            e = est.update(alpha=a, tau_motor=t)
+            before = pol.alpha0
+            c = pol.step(estimate=e)
+            E += adjust_energy(alpha=a, k=k, a0_from=before, a0_to=c.alpha0, dt=log.dt)
+            if c.goal_alpha0 != prev:
+                goals, prev = goals + 1, c.goal_alpha0
+                first = first if first is not None else est.estimate.cycle
+        print(f"  {s:9s} k {k:5.1f}: settled alpha0 {pol.alpha0:+.3f} rad, fit --k gives "
+              f"{want:+.3f} ({pol.alpha0 - want:+.3f}); goal set after cycle {first}, "
+              f"{goals} goal change(s); adjustment energy {E:.2f} J")
+
+
 if __name__ == "__main__":
     gazebo()
     tracking()
     cost()
+    closed_loop()
