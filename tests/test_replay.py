@@ -41,6 +41,27 @@ def test_gazebo_estimate_after_3_cycles_within_10_percent_and_0_1_rad(s):
             assert e["alpha0"] == pytest.approx(offline["alpha0"], abs=0.1)
 
 
+# The authors' spring of each with-spring run (tests/data/gazebo/README.md).
+AUTHORS_SPRING = {
+    "baseline": (8.542061264, -2.233708751),
+    "amp": (8.765996653, -2.151089802),
+    "high": (7.048302758, -2.524261210),
+    "freq_high": (17.10354, -1.44055),
+}
+
+
+@pytest.mark.parametrize("s", SCENARIOS)
+def test_gazebo_with_spring_converges_on_the_rebuilt_torque(s):
+    # --k/--ref: the torque the task needs is rebuilt from the motor torque and the
+    # installed spring; the estimate must settle on the offline fit of that torque
+    # (5 %, 0.05 rad, staying) before the log ends.
+    k, ref = AUTHORS_SPRING[s]
+    r = replay_file(DATA / f"With_spring_{s}.csv", k_installed=k, ref_installed=ref)
+    assert r.cycles_to_converge is not None and r.cycles_to_converge <= 4
+    # The rebuilt torque is not the no-spring log's: the offline optimum moved.
+    assert r.offline["k"] != pytest.approx(k, rel=0.01)
+
+
 def test_json_shape(capsys):
     rc, out, err = run(capsys, DATA / "Without_spring_baseline.csv", "--json")
     assert rc == 0, err
