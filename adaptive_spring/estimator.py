@@ -34,7 +34,7 @@ Guards (each is a field of :class:`EstimatorConfig`):
   before acting on such a cycle (:mod:`adaptive_spring.policy`).
 
 Methods (``method``): ``"window"``, ordinary least squares over the last
-``window_cycles`` accepted whole cycles (the default, see ``docs/adapt.md`` for the
+``2*window_cycles`` accepted half cycles (the default, see ``docs/adapt.md`` for the
 measurements behind the choice), or ``"rls"``, recursive least squares with a per-sample
 forgetting factor ``forgetting`` (information form: ``S <- lambda*S + phi*phi^T``, fed
 the accepted cycles sample by sample). Both keep 6-number sufficient statistics
@@ -57,13 +57,17 @@ from adaptive_spring.errors import AdaptError
 class EstimatorConfig:
     """Settings of :class:`SpringEstimator` (defaults: :func:`default_config`).
 
-    dt: control sample period, s. method: "window" or "rls". window_cycles: whole cycles
-    in the sliding window. forgetting: RLS forgetting factor per sample, in (0, 1].
-    min_ptp: excitation threshold, rad (angle swing of a half cycle). hysteresis:
-    turning-point band, fraction of the last swing. min_period_s, max_period_s: cycle lengths
-    accepted, s. period_tol: relative change of a half cycle's length from the one before still
-    called steady. outlier_sigma, outlier_floor (N*m): gross
-    outlier gate. step_factor, step_floor (N*m): stick-slip step detector.
+    dt: control sample period, s (the stand's 100 Hz). method: "window" or "rls".
+    window_cycles: whole cycles in the sliding window. forgetting: RLS forgetting factor
+    per sample, in (0, 1]. min_ptp: excitation threshold, rad (angle swing of a half
+    cycle; the tasks here swing 0.2-0.45 rad). hysteresis: turning-point band, fraction
+    of the last swing. min_period_s, max_period_s: cycle lengths accepted, s (0.4 s lies
+    above the leg's bounce, 0.21-0.28 s). period_tol: relative change of a half cycle's
+    length from the one before still called steady. confirm_halves: half cycles in a
+    row that must agree before the first enters. outlier_sigma, outlier_floor (N*m):
+    gross outlier gate; outlier_frac: a half cycle with a larger fraction of gated
+    samples is a change of the task and is used whole. step_factor, step_floor (N*m):
+    stick-slip step detector.
     """
 
     dt: float = 0.01
@@ -127,7 +131,7 @@ class Stats:
     syy: float = 0.0
 
     @classmethod
-    def of(cls, x: np.ndarray, y: np.ndarray, weights: np.ndarray | None = None) -> Stats:
+    def of(cls, x: np.ndarray, y: np.ndarray, *, weights: np.ndarray | None = None) -> Stats:
         """Sums of (n,) samples ``x``, ``y`` with (n,) ``weights`` (default 1)."""
         w = np.ones_like(x) if weights is None else weights
         wx, wy = w * x, w * y
@@ -381,7 +385,7 @@ class SpringEstimator:
         else:
             lam = cfg.forgetting
             wts = lam ** np.arange(x.size - 1, -1, -1, dtype=float)
-            self._rls = self._rls.scaled(lam**x.size) + Stats.of(x, y, wts)
+            self._rls = self._rls.scaled(lam**x.size) + Stats.of(x, y, weights=wts)
         if self.keep_history:
             self.history.append((x.copy(), y.copy()))
         c.committed = True
