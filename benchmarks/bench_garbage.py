@@ -24,7 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from adaptive_spring.bench import protocol as P  # noqa: E402
-from adaptive_spring.bench.link import ResyncParser, StockParser  # noqa: E402
+from adaptive_spring.bench.framing import ResyncParser, StockParser  # noqa: E402
 from adaptive_spring.bench.protocol import mavlink  # noqa: E402
 
 

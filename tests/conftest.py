@@ -1,4 +1,5 @@
-"""Shared fixtures: one Table 1 sweep per test session (about a second)."""
+"""Shared fixtures: one Table 1 sweep per test session (about a second), and the real
+peers of the bench tests (``procs``: subprocesses that are always reaped)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,16 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))  # tests/bench_helpers, whatever the import mode
+
+from bench_helpers.procs import ProcGroup  # noqa: E402
+
+
+@pytest.fixture
+def procs():
+    """Start real bench peers; every one is gone when the test ends."""
+    with ProcGroup() as g:
+        yield g
 
 
 @pytest.fixture(scope="session")

@@ -5,22 +5,12 @@ from __future__ import annotations
 
 import json
 import signal
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))
-
-from bench_helpers.procs import ProcGroup, bench_cmd, read_csv, to_host  # noqa: E402
-
-
-@pytest.fixture
-def procs():
-    with ProcGroup() as g:
-        yield g
+from bench_helpers.procs import bench_cmd, read_csv, to_host
 
 
 def csv_rows(path: Path) -> int:
@@ -167,7 +157,7 @@ def test_pending_set_resent_on_resume(procs, capfd):
     """A PARAM_SET sent while the stand is down is re-sent when the link resumes."""
     import threading
 
-    from adaptive_spring.bench.client import Host
+    from adaptive_spring.bench.host import Host
 
     sim, url = procs.sim("tcpin:127.0.0.1:0")
     host = Host(to_host(url), quiet=True)

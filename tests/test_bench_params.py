@@ -3,24 +3,13 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
+from bench_helpers.procs import bench_cmd, read_csv, to_host
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from bench_helpers.procs import ProcGroup, bench_cmd, read_csv, to_host  # noqa: E402
-
-from adaptive_spring.bench import protocol as P  # noqa: E402
-
-
-@pytest.fixture
-def procs():
-    with ProcGroup() as g:
-        yield g
+from adaptive_spring.bench import protocol as P
 
 
 def params(procs, url) -> dict:
@@ -140,7 +129,7 @@ def test_no_stand_is_a_clear_error(procs):
 
 def test_command_long_set_actuator(procs):
     """Optional COMMAND_LONG DO_SET_ACTUATOR, from an in-process host (real link)."""
-    from adaptive_spring.bench.client import Host
+    from adaptive_spring.bench.host import Host
     from adaptive_spring.bench.protocol import mavlink
 
     sim, url = procs.sim("udpin:127.0.0.1:0")
@@ -153,9 +142,9 @@ def test_command_long_set_actuator(procs):
                 1, 1, cmd, 0, p1, 0, 0, 0, 0, 0, 0))
             end = time.monotonic() + 5
             while time.monotonic() < end:
-                for m in host.pump(0.02):
-                    if m.get_type() == "COMMAND_ACK" and m.command == cmd:
-                        return m.result
+                for r in host.pump(0.02):
+                    if r.type == "COMMAND_ACK" and r.msg.command == cmd:
+                        return r.msg.result
             raise AssertionError("no COMMAND_ACK")
 
         assert command(0.5) == mavlink.MAV_RESULT_ACCEPTED

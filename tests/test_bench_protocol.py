@@ -5,24 +5,20 @@ from __future__ import annotations
 import random
 import re
 import struct
-import sys
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from adaptive_spring.bench import protocol as P  # noqa: E402
-from adaptive_spring.bench.link import (  # noqa: E402
-    BenchError,
-    ResyncParser,
+from adaptive_spring.bench import protocol as P
+from adaptive_spring.bench.framing import ResyncParser, StockParser
+from adaptive_spring.bench.protocol import BenchError, mavlink
+from adaptive_spring.bench.signing import (
     SignatureState,
-    StockParser,
     load_key,
     signing_time_now,
     verify_signature,
 )
-from adaptive_spring.bench.protocol import mavlink  # noqa: E402
+from adaptive_spring.errors import AspringError
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "bench-protocol.md"
 KEY = bytes(range(32))
@@ -164,7 +160,7 @@ def test_load_key(tmp_path):
     (tmp_path / "empty.key").write_text("")
     with pytest.raises(BenchError, match="empty"):
         load_key(tmp_path / "empty.key")
-    with pytest.raises(BenchError, match="cannot read"):
+    with pytest.raises(AspringError, match="cannot read key file"):
         load_key(tmp_path / "missing.key")
 
 

@@ -4,24 +4,12 @@ from __future__ import annotations
 
 import json
 import socket
-import sys
-from pathlib import Path
 
-import pytest
+from bench_helpers.procs import bench_cmd, to_host
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from bench_helpers.procs import ProcGroup, bench_cmd, to_host  # noqa: E402
-
-from adaptive_spring.bench import protocol as P  # noqa: E402
-from adaptive_spring.bench.link import signing_time_now  # noqa: E402
-from adaptive_spring.bench.protocol import mavlink  # noqa: E402
-
-
-@pytest.fixture
-def procs():
-    with ProcGroup() as g:
-        yield g
+from adaptive_spring.bench import protocol as P
+from adaptive_spring.bench.protocol import mavlink
+from adaptive_spring.bench.signing import signing_time_now
 
 
 def refusals(sim) -> list[str]:
@@ -42,8 +30,8 @@ def test_signed_sets(procs, tmp_path):
     assert r.p.returncode == 2
     assert "stand refused SPR_REF=-2.5: permission denied" in r.stderr()
     assert "unchanged: -2.20000005" in r.stderr()
-    assert "refused: permission denied (unsigned or badly signed) (auth unsigned)" in (
-        refusals(sim)[-1])
+    assert ("refused: permission denied (unsigned or badly signed) (auth unsigned, "
+            "from 255:190)") in refusals(sim)[-1]
 
     # a wrong key: the stand's frames fail our check, ours fail the stand's
     r = procs.run(bench_cmd("set", "--connect", host, "--key-file", str(wrong), "--wait", "2",
@@ -65,7 +53,7 @@ def test_signed_sets(procs, tmp_path):
     assert "SPR_REF = -2.5" in r.stdout()
     lines = refusals(sim)
     assert any("SPR_REF=-1.70000005 refused" in x and "bad-signature" in x for x in lines)
-    assert "accepted (auth signed)" in lines[-1]
+    assert "accepted (auth signed, from 255:190)" in lines[-1]
 
     # a signed log: telemetry verified, nothing rejected
     out = tmp_path / "signed.csv"

@@ -9,18 +9,9 @@ import sys
 from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))
-
-from bench_helpers.procs import REPO, ProcGroup, bench_cmd, env, read_csv, to_host  # noqa: E402
+from bench_helpers.procs import REPO, bench_cmd, env, read_csv, to_host
 
 SECONDS = 5
-
-
-@pytest.fixture
-def procs():
-    with ProcGroup() as g:
-        yield g
 
 
 def fit(log: Path) -> dict:

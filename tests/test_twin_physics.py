@@ -87,14 +87,14 @@ def test_anti_spring_raises_energy():
     sc = Scenario()
     base = run(st, sc)
     f = fit_spring(alpha=base.windowed("alpha"), tau=base.windowed("tau_motor"), dt=base.dt)
-    from adaptive_spring.experiment import Stepper
+    from adaptive_spring.experiment import COLUMN_INDEX, Stepper
 
     stepper = Stepper(st, sc)
     # negative stiffness, bypassing Stand.set_spring's k >= 0 check on purpose
     st.model.jnt_stiffness[st.knee_joint] = -f.k
     st.model.qpos_spring[st.knee_qpos] = f.alpha0
     stepper.advance(stepper.n_warm)
-    tau = np.array([stepper.tick()[8] for _ in range(base.window[1])])
+    tau = np.array([stepper.tick()[COLUMN_INDEX["tau_motor"]] for _ in range(base.window[1])])
     assert np.sum(tau**2) > 4 * np.sum(base.windowed("tau_motor") ** 2)
 
 

@@ -1,1 +1,1 @@
-"""MAVLink bridge to the physical stand and a simulated stand (issue 4)."""
+"""MAVLink bridge to the physical stand, and a simulated stand (see docs/bench-protocol.md)."""

@@ -1,34 +1,52 @@
 """``aspring bench``: sim, log, params, set, apply (see ``docs/bench-protocol.md``).
 
-``register(app)`` adds the ``bench`` sub-app to the main typer app. Run standalone
-as ``python -m adaptive_spring.bench.cli bench ...`` (same commands). Errors are
-``AspringError``: one line ``error: <message>`` on stderr, exit 2. Ctrl-C (or
-SIGTERM) closes cleanly: ``bench sim`` exits 0, an interrupted ``bench log`` keeps
-its CSV and .tlog, prints its summary and exits 130.
+``register(app)`` adds the ``bench`` sub-app to the main typer app; errors are
+``AspringError`` subclasses that ``adaptive_spring.cli.main`` prints as one line
+``error: <message>`` (exit 2). Every number option is checked by name (finite, in
+range) before anything is opened. Ctrl-C (or SIGTERM) closes cleanly: ``bench sim``
+exits 0, an interrupted ``bench log`` keeps its CSV and .tlog, prints its summary and
+exits 130. ``bench log`` exits 2 when the stand reports a fault or the log cannot be
+written (the rows written so far are kept).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import signal
-import sys
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
-from adaptive_spring.errors import AspringError
+from adaptive_spring.bench import protocol as P
+from adaptive_spring.bench.protocol import BenchError
 
 bench_app = typer.Typer(help="MAVLink bridge to the test stand, and a simulated stand.",
                         no_args_is_help=True)
 
-CONNECT = typer.Option(..., "--connect", help="pymavlink connection string: tcp:HOST:PORT, "
-                       "udpout:HOST:PORT, udpin:HOST:PORT, tcpin:HOST:PORT or DEVICE[,BAUD]")
-KEY = typer.Option(None, "--key-file", help="MAVLink 2 signing key: 64 hex digits or a "
-                   "passphrase (SHA-256)")
-OUT = typer.Option(..., "--out", help="CSV to write; the .tlog goes beside it")
-ASSIGNMENTS = typer.Argument(..., help="NAME=VALUE ...")
-FIT_JSON = typer.Argument(..., help="output of `aspring fit --json`")
-WAIT = typer.Option(10.0, "--wait", help="seconds to wait for the stand's heartbeat")
+Connect = Annotated[str, typer.Option(
+    "--connect", help="pymavlink connection string: tcp:HOST:PORT, udpout:HOST:PORT, "
+    "udpin:HOST:PORT, tcpin:HOST:PORT or DEVICE[,BAUD]")]
+KeyFile = Annotated[Path | None, typer.Option(
+    "--key-file", help="MAVLink 2 signing key: 64 hex digits or a passphrase (SHA-256)")]
+Wait = Annotated[float, typer.Option("--wait", help="seconds to wait for the stand's "
+                                     "heartbeat")]
+Target = Annotated[str | None, typer.Option(
+    "--target", help="the stand's SYS:COMP, where a link carries several "
+    "[the first stand heard]")]
+AsJson = Annotated[bool, typer.Option("--json", help="print the result as JSON")]
+
+
+def _number(option: str, value: float, *, lo: float = -math.inf, lo_open: bool = False,
+            hi: float = math.inf) -> float:
+    """``value`` if finite and within [lo, hi] (lo excluded with ``lo_open``)."""
+    low_ok = value > lo if lo_open else value >= lo
+    if not (math.isfinite(value) and low_ok and value <= hi):
+        bound = (f" {'>' if lo_open else '>='} {lo:g}" if math.isfinite(lo) else "")
+        bound += f" and <= {hi:g}" if math.isfinite(hi) else ""
+        raise BenchError(f"{option} must be a finite number{bound}, got {value}")
+    return value
 
 
 def _sigterm_as_interrupt() -> None:
@@ -39,81 +57,110 @@ def _sigterm_as_interrupt() -> None:
 
 
 def _key(path: Path | None) -> bytes | None:
-    from adaptive_spring.bench.link import load_key
+    from adaptive_spring.bench.signing import load_key
 
     return None if path is None else load_key(path)
 
 
-def _host(connect: str, key_file: Path | None, *, quiet: bool = True, **kw):
-    from adaptive_spring.bench.client import Host
+def _host(connect: str, key_file: Path | None, target: str | None, wait: float, *,
+          quiet: bool = True, **kw):
+    from adaptive_spring.bench.host import Host
 
-    return Host(connect, key=_key(key_file), quiet=quiet, **kw)
+    _number("--wait", wait, lo=0, lo_open=True, hi=1e6)
+    tgt = P.parse_target(target) if target is not None else None
+    return Host(connect, key=_key(key_file), quiet=quiet, target=tgt, **kw)
 
 
 @bench_app.command()
 def sim(
-    listen: str = typer.Option(..., "--listen", help="connection string to serve on, e.g. "
-                               "tcpin:127.0.0.1:5760, udpin:127.0.0.1:14550, /dev/ttyUSB0,115200"),
-    speed: float = typer.Option(1.0, "--speed", help="stand time per wall time"),
-    m: float = typer.Option(4.1, "--m", help="upper-body mass, kg"),
-    T: float = typer.Option(1.88, "--T", help="period, s"),
-    A: float = typer.Option(0.05, "--A", help="amplitude, m"),
-    h0: float = typer.Option(0.2, "--h0", help="mean base height, m"),
-    spring_k: float = typer.Option(0.0, "--spring-k", help="installed spring stiffness "
-                                   "SPR_K, N*m/rad (0: spring disengaged)"),
-    k_writable: bool = typer.Option(False, "--k-writable", help="SPR_K may be set (an "
-                                    "adjustable spring); default read-only"),
-    spring_ref: float = typer.Option(None, "--spring-ref", help="initial SPR_REF, rad"),
-    key_file: Path = KEY,
-    seconds: float = typer.Option(0.0, "--seconds", help="stop after this many wall "
-                                  "seconds (0: run until Ctrl-C)"),
+    listen: Annotated[str, typer.Option(
+        "--listen", help="connection string to serve on, e.g. tcpin:127.0.0.1:5760, "
+        "udpin:127.0.0.1:14550, /dev/ttyUSB0,115200")],
+    speed: Annotated[float, typer.Option("--speed", help="stand time per wall time")] = 1.0,
+    # -- scenario options (fields of experiment.Scenario) ----------------------------
+    m: Annotated[float, typer.Option("--m", help="upper-body mass, kg")] = 4.1,
+    T: Annotated[float, typer.Option("--T", help="period, s")] = 1.88,
+    A: Annotated[float, typer.Option("--A", help="amplitude, m")] = 0.05,
+    h0: Annotated[float, typer.Option("--h0", help="mean base height, m")] = 0.2,
+    # -- the stand ----------------------------------------------------------------------
+    spring_k: Annotated[float, typer.Option(
+        "--spring-k", help="installed spring stiffness SPR_K, N*m/rad (0: spring "
+        "disengaged)")] = 0.0,
+    k_writable: Annotated[bool, typer.Option(
+        "--k-writable", help="SPR_K may be set (an adjustable spring); default "
+        "read-only")] = False,
+    spring_ref: Annotated[float | None, typer.Option(
+        "--spring-ref", help="initial SPR_REF, rad")] = None,
+    key_file: KeyFile = None,
+    seconds: Annotated[float, typer.Option(
+        "--seconds", help="stop after this many wall seconds (0: run until Ctrl-C)")] = 0.0,
+    sysid: Annotated[int, typer.Option("--sysid", help="the stand's MAVLink system id",
+                                       min=1, max=255)] = P.STAND_SYSID,
+    compid: Annotated[int, typer.Option("--compid", help="the stand's MAVLink component "
+                                        "id", min=1, max=255)] = P.STAND_COMPID,
 ) -> None:
     """Run the simulated stand (the MuJoCo twin) on a MAVLink link."""
-    from adaptive_spring.bench.sim import SimStand
+    from adaptive_spring.bench.stand import SimStand
     from adaptive_spring.experiment import Scenario
 
-    scenario = Scenario(m=m, T=T, A=A, h0=h0)
+    scenario_opts = {"m": m, "T": T, "A": A, "h0": h0}
+    for name, value in scenario_opts.items():
+        _number(f"--{name}", value)
+    _number("--speed", speed, lo=0, lo_open=True, hi=1e3)
+    _number("--seconds", seconds, lo=0, hi=1e9)
+    _number("--spring-k", spring_k)
+    if spring_ref is not None:
+        _number("--spring-ref", spring_ref)
+    scenario = Scenario(**scenario_opts)
     scenario.validate()
+    key = _key(key_file)
     _sigterm_as_interrupt()
     stand = SimStand(listen=listen, scenario=scenario, speed=speed, spring_k=spring_k,
-                     k_writable=k_writable, spring_ref=spring_ref, key=_key(key_file))
-    try:
-        stand.run(seconds=seconds)
-    except KeyboardInterrupt:
-        stand.link.close()
+                     k_writable=k_writable, spring_ref=spring_ref, key=key,
+                     ids=(sysid, compid))
+    stand.run(seconds=seconds)
 
 
 @bench_app.command()
 def log(
-    connect: str = CONNECT,
-    seconds: float = typer.Option(..., "--seconds", help="wall seconds to log, from the "
-                                  "first telemetry frame"),
-    out: Path = OUT,
-    key_file: Path = KEY,
-    wait: float = WAIT,
-    as_json: bool = typer.Option(False, "--json", help="print the summary as JSON"),
-    parser: str = typer.Option("resync", "--parser", hidden=True,
-                               help="resync (default) or stock (pymavlink's, to compare)"),
+    connect: Connect,
+    seconds: Annotated[float, typer.Option(
+        "--seconds", help="wall seconds to log, from the first telemetry frame")],
+    out: Annotated[Path, typer.Option("--out", help="CSV to write; the .tlog goes "
+                                      "beside it")],
+    key_file: KeyFile = None,
+    wait: Wait = 10.0,
+    as_json: AsJson = False,
+    parser: Annotated[str, typer.Option(
+        "--parser", hidden=True, help="resync (default) or stock (pymavlink's, to "
+        "compare)")] = "resync",
+    target: Target = None,
 ) -> None:
     """Log the stand's telemetry at its rate into a CSV that `aspring fit` reads."""
-    from adaptive_spring.bench.link import BenchError
+    from adaptive_spring.bench.record import open_outputs
 
     if parser not in ("resync", "stock"):
         raise BenchError(f"--parser must be resync or stock, got {parser!r}")
-    if not seconds > 0:
-        raise BenchError(f"--seconds must be > 0, got {seconds}")
-    _sigterm_as_interrupt()
-    host = _host(connect, key_file, tlog=out.with_suffix(".tlog"), parser=parser,
-                 quiet=False)
+    _number("--seconds", seconds, lo=0, lo_open=True, hi=1e9)
+    host = _host(connect, key_file, target, wait, parser=parser, quiet=False)
+    csv = None
     try:
+        csv, tlog = open_outputs(out)  # before connecting: a bad --out loses no session
+        host.link.attach_tlog(tlog)
+        _sigterm_as_interrupt()
         host.connect(timeout=wait)
-        summary = host.record(out, seconds=seconds, parser=parser, wait=wait)
-    except KeyboardInterrupt:
-        host.close()
-        raise typer.Exit(130) from None
+        summary = host.record(csv, path=out, tlog_path=out.with_suffix(".tlog"),
+                              seconds=seconds, parser=parser, wait=wait)
     finally:
         host.close()
-    print(json.dumps(summary.to_dict(), indent=2) if as_json else summary.text(), flush=True)
+        if csv is not None:
+            csv.close()
+    typer.echo(json.dumps(summary.to_dict(), indent=2) if as_json else summary.text())
+    if summary.fault:
+        raise P.StandFault(f"the stand {summary.stand} reports a fault: {summary.fault} "
+                           f"({summary.rows} rows logged to {out})")
+    if summary.write_error:
+        raise BenchError(summary.write_error)
     if summary.interrupted:
         raise typer.Exit(130)
     if summary.rows == 0:
@@ -121,57 +168,51 @@ def log(
 
 
 @bench_app.command()
-def params(
-    connect: str = CONNECT,
-    key_file: Path = KEY,
-    wait: float = WAIT,
-    as_json: bool = typer.Option(False, "--json", help="print name -> value as JSON"),
-) -> None:
+def params(connect: Connect, key_file: KeyFile = None, wait: Wait = 10.0,
+           as_json: AsJson = False, target: Target = None) -> None:
     """List the stand's parameters."""
-    from adaptive_spring.bench import protocol as P
-
-    host = _host(connect, key_file)
+    host = _host(connect, key_file, target, wait)
     try:
         host.connect(timeout=wait)
         values = host.read_params()
     finally:
         host.close()
     if as_json:
-        print(json.dumps(values, indent=2))
+        typer.echo(json.dumps(values, indent=2))
         return
     for name, value in values.items():
         spec = P.PARAM_BY_NAME.get(name)
         unit = spec.unit if spec else ""
-        print(f"{name:<14} {value:>12.7g} {unit}")
+        typer.echo(f"{name:<14} {value:>12.7g} {unit}")
 
 
 def _assignments(items: list[str]) -> list[tuple[str, float]]:
-    from adaptive_spring.bench.link import BenchError
-
     out = []
     for item in items:
         name, sep, value = item.partition("=")
         try:
-            if not sep or not name:
+            if not sep or not name.strip():
                 raise ValueError
             out.append((name.strip(), float(value)))
         except ValueError:
-            raise BenchError(f"expected NAME=VALUE, got {item!r}") from None
+            raise BenchError(f"expected NAME=VALUE with a number, got {item!r}") from None
     return out
 
 
 @bench_app.command("set")
 def set_(
-    assignments: list[str] = ASSIGNMENTS,
-    connect: str = CONNECT,
-    key_file: Path = KEY,
-    wait: float = WAIT,
-    no_check: bool = typer.Option(False, "--no-check", hidden=True,
-                                  help="skip the host's limit check (to test the stand's)"),
+    assignments: Annotated[list[str], typer.Argument(help="NAME=VALUE ...")],
+    connect: Connect,
+    key_file: KeyFile = None,
+    wait: Wait = 10.0,
+    no_check: Annotated[bool, typer.Option(
+        "--no-check", hidden=True, help="skip the host's limit check (to test the "
+        "stand's)")] = False,
+    target: Target = None,
 ) -> None:
     """Set parameters: checked against the stand's limits, acknowledged, read back."""
     pairs = _assignments(assignments)
-    host = _host(connect, key_file)
+    host = _host(connect, key_file, target, wait)
     try:
         host.connect(timeout=wait)
         host.read_params()
@@ -180,39 +221,41 @@ def set_(
                 host.check_value(name, value)
         for name, value in pairs:
             back = host.set_param(name, value, check=not no_check)
-            print(f"{name} = {back:.9g} (acknowledged and read back)", flush=True)
+            typer.echo(f"{name} = {back:.9g} (acknowledged and read back)")
     finally:
         host.close()
 
 
 @bench_app.command()
 def apply(
-    fit_json: Path = FIT_JSON,
-    connect: str = CONNECT,
-    key_file: Path = KEY,
-    wait: float = WAIT,
-    clamp: bool = typer.Option(False, "--clamp", help="apply the nearest limit when "
-                               "alpha0 is outside [SPR_REF_MIN, SPR_REF_MAX]"),
-    as_json: bool = typer.Option(False, "--json", help="print what was applied as JSON"),
+    fit_json: Annotated[Path, typer.Argument(help="output of `aspring fit --json`")],
+    connect: Connect,
+    key_file: KeyFile = None,
+    wait: Wait = 10.0,
+    clamp: Annotated[bool, typer.Option(
+        "--clamp", help="apply the nearest limit when alpha0 is outside [SPR_REF_MIN, "
+        "SPR_REF_MAX]")] = False,
+    as_json: AsJson = False,
+    target: Target = None,
 ) -> None:
     """Apply a fitted spring (k, alpha0) to the stand, within its limits."""
-    from adaptive_spring.bench.client import apply_fit, load_fit
+    from adaptive_spring.bench.apply import apply_fit, load_fit
 
     k, alpha0 = load_fit(fit_json)
-    host = _host(connect, key_file)
+    host = _host(connect, key_file, target, wait)
     try:
         host.connect(timeout=wait)
         result = apply_fit(host, k=k, alpha0=alpha0, clamp=clamp)
     finally:
         host.close()
     if as_json:
-        print(json.dumps(result, indent=2))
+        typer.echo(json.dumps(result, indent=2))
         return
     for note in result["notes"]:
-        print(f"note: {note}")
+        typer.echo(f"note: {note}")
     if result["k_applied"] is not None:
-        print(f"SPR_K = {result['k_applied']:.9g} N*m/rad")
-    print(f"SPR_REF = {result['SPR_REF']:.9g} rad (acknowledged and read back)")
+        typer.echo(f"SPR_K = {result['k_applied']:.9g} N*m/rad")
+    typer.echo(f"SPR_REF = {result['SPR_REF']:.9g} rad (acknowledged and read back)")
 
 
 def register(app: typer.Typer) -> None:
@@ -220,34 +263,3 @@ def register(app: typer.Typer) -> None:
     if any(g.name == "bench" for g in app.registered_groups):
         return
     app.add_typer(bench_app, name="bench")
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Standalone entry point with the main CLI's error conventions."""
-    from typer.exceptions import TyperException
-
-    app = typer.Typer(no_args_is_help=True, pretty_exceptions_enable=False,
-                      add_completion=False)
-    register(app)
-
-    @app.callback()
-    def _root() -> None:
-        """aspring (bench commands only)."""
-
-    try:
-        rv = app(args=argv, prog_name="aspring", standalone_mode=False)
-    except typer.Exit as e:
-        return e.exit_code
-    except (typer.Abort, KeyboardInterrupt):
-        return 130
-    except TyperException as e:
-        msg = e.format_message().splitlines()
-        print(f"error: {msg[0] if msg else type(e).__name__}", file=sys.stderr)
-        return 2
-    except AspringError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    return rv if isinstance(rv, int) else 0
-
-if __name__ == "__main__":
-    sys.exit(main())

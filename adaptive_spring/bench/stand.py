@@ -14,12 +14,28 @@ Semantics:
 - Spring: the twin's knee spring is ``-SPR_K*(alpha - spring_ref)``. A new SPR_REF is
   a target: spring_ref moves towards it by at most ``SPR_RATE_MAX * 0.01`` rad per
   tick. PARAM_VALUE for SPR_REF reports the target, telemetry the current value.
+- Clients: any ground station, with any ids, on any transport; the PARAM protocol
+  and COMMAND_LONG are answered when addressed to the stand's sysid/compid or
+  broadcast (0). Every frame goes to every client (a TCP server or UDP socket
+  serves up to ``transport.MAX_PEERS`` at once), so all of them see every
+  PARAM_VALUE; PARAM_ERROR and COMMAND_ACK carry the requester's ids as target.
+- Who may change things: with a key, only validly signed PARAM_SET and COMMAND_LONG,
+  from any sender; unsigned or badly signed ones are refused from every sender.
 - Limits are enforced here, whatever the host checked: an unknown, read-only,
   out-of-range (float32 compare) or non-finite set, or (signing on) an unsigned or
   badly signed PARAM_SET, is answered with PARAM_ERROR plus a PARAM_VALUE carrying
   the unchanged value.
+- FILE_TRANSFER_PROTOCOL (MAVFTP) requests are answered with a NAK
+  (``FTP_ERR_UNKNOWN_COMMAND``): parameters travel over the PARAM protocol only.
 - COMMAND_LONG MAV_CMD_DO_SET_ACTUATOR: param1 in [-1, 1] maps linearly onto
   [SPR_REF_MIN, SPR_REF_MAX] as a new SPR_REF target; answered with COMMAND_ACK.
+- Faults: the twin is checked after every tick of the warm-up and of the run: a
+  MuJoCo warning, a non-finite sample, or a slider height more than
+  ``FAULT_TRACKING_M`` from its reference (the stand has collapsed or is thrown
+  about, e.g. ``--m 1e6``) is a fault. The stand then stops moving (no more physics
+  steps and no telemetry), sends its heartbeat with MAV_STATE_CRITICAL and a
+  STATUSTEXT (severity CRITICAL, ``fault: <reason>``) after every heartbeat, and keeps
+  answering parameter requests.
 - The stand logs one line per event on stderr (``sim: ...``), e.g. every PARAM_SET
   received and its outcome, so a test can tell what reached the stand.
 """
@@ -27,18 +43,23 @@ Semantics:
 from __future__ import annotations
 
 import math
+import struct
 import sys
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from adaptive_spring.bench import protocol as P
-from adaptive_spring.bench.link import Link
+from adaptive_spring.bench.link import Link, Received
 from adaptive_spring.bench.protocol import mavlink
 from adaptive_spring.errors import ConfigError
 
 if TYPE_CHECKING:
     from adaptive_spring.experiment import Scenario
+
+FAULT_TRACKING_M = 0.1  # |h - h_ref| beyond this is a fault (2x the largest amplitude)
 
 
 def say(text: str) -> None:
@@ -67,9 +88,9 @@ class SimStand:
         k_writable: bool = False,
         spring_ref: float | None = None,
         key: bytes | None = None,
-        tlog: str | None = None,
+        ids: tuple[int, int] = (P.STAND_SYSID, P.STAND_COMPID),
     ) -> None:
-        from adaptive_spring.experiment import Stepper
+        from adaptive_spring.experiment import COLUMN_INDEX, Stepper
         from adaptive_spring.model import Stand
 
         if not (speed > 0 and math.isfinite(speed)):
@@ -83,7 +104,7 @@ class SimStand:
         if spring_ref is not None:
             self.params["SPR_REF"] = P.f32(spring_ref)
         k_spec = P.PARAM_BY_NAME["SPR_K"]
-        if not P.in_range(spring_k, k_spec.lo, k_spec.hi):
+        if not P.in_range(spring_k, k_spec.lo, k_spec.hi):  # also refuses nan, inf
             raise ConfigError(f"--spring-k must be in [{k_spec.lo:g}, {k_spec.hi:g}] "
                               f"N*m/rad, got {spring_k}")
         lo, hi = self.params["SPR_REF_MIN"], self.params["SPR_REF_MAX"]
@@ -92,20 +113,53 @@ class SimStand:
                               f"got {spring_ref}")
         self.ref = self.params["SPR_REF"]  # equilibrium in effect now
         self.speed = speed
+        self.ids = ids
+        self.col = {c: COLUMN_INDEX[c] for c in ("t", "h", "h_ref", "alpha", "alpha_dot",
+                                                 "tau_motor")}
+        self.fault = ""
         self.stepper = Stepper(Stand(), scenario, k=self.params["SPR_K"], ref=self.ref)
-        self.stepper.advance(self.stepper.n_warm)
+        for _ in range(self.stepper.n_warm):  # sampled, so a divergence shows at once
+            if self._check(self.stepper.tick()):
+                break
         self.dt = 1.0 / scenario.control_rate
-        self.link = Link(listen, role="stand", key=key, tlog=tlog, on_event=self._event)
+        self.link = Link(listen, role="stand", ids=ids, key=key, on_event=self._event)
         self.stats = SimStats()
         self._tel_acc = 1.0  # send the first tick
         self._stop = False
+        if self.fault:
+            self._report_fault()
 
     @property
     def url(self) -> str:
         return self.link.url
 
     def _event(self, kind: str, info: str) -> None:
-        say(f"host {'connected' if kind == 'up' else 'lost'}: {info}")
+        if kind == "peer":
+            say(f"client {info} connected")
+        elif kind in ("up", "lost"):
+            say(f"link {kind}: {info}")
+
+    # -- faults ---------------------------------------------------------------------
+    def _check(self, row: np.ndarray) -> str:
+        """Record and return why the twin has failed ("" when it has not)."""
+        from adaptive_spring.experiment import divergence
+
+        c = self.col
+        why = divergence(self.stepper.stand.data, {})
+        if not why and not np.all(np.isfinite(row)):
+            why = "non-finite state"
+        if not why and abs(row[c["h"]] - row[c["h_ref"]]) > FAULT_TRACKING_M:
+            why = (f"slider height {row[c['h']]:.3f} m is more than {FAULT_TRACKING_M:g} m "
+                   f"from its reference {row[c['h_ref']]:.3f} m")
+        if why:
+            self.fault = f"twin diverged at t = {row[c['t']]:.2f} s: {why}"
+        return self.fault
+
+    def _report_fault(self) -> None:
+        say(f"FAULT: {self.fault}; stopped moving")
+        self.link.system_status = mavlink.MAV_STATE_CRITICAL
+        self.link.beat_extra = [P.statustext_message(f"fault: {self.fault}")]
+        self.link.send_heartbeat()
 
     def stop(self) -> None:
         self._stop = True
@@ -119,16 +173,23 @@ class SimStand:
         self.stepper.stand.set_spring(k=self.params["SPR_K"], ref=self.ref)
         row = self.stepper.tick()
         self.stats.ticks += 1
+        if self._check(row):
+            self._report_fault()
+            return
         self._tel_acc += self.params["TEL_RATE"] * self.dt
         if self._tel_acc >= 1.0 - 1e-9:
             self._tel_acc -= 1.0
-            vals = [row[5], row[7], row[8], P.SERVO_RATIO * self.ref, self.ref, row[1]]
-            self.link.send(P.telemetry_message(time_usec=max(0, round(row[0] * 1e6)),
-                                               values=vals))
+            c = self.col
+            vals = {"alpha": row[c["alpha"]], "alpha_dot": row[c["alpha_dot"]],
+                    "tau_motor": row[c["tau_motor"]], "servo": P.SERVO_RATIO * self.ref,
+                    "spring_ref": self.ref, "h": row[c["h"]]}
+            self.link.send(P.telemetry_message(
+                time_usec=max(0, round(row[c["t"]] * 1e6)), values=vals))
             self.stats.telemetry += 1
 
     def run(self, *, seconds: float = 0.0) -> SimStats:
-        say(f"listening on {self.url} (speed {self.speed:g}x, SPR_K {self.params['SPR_K']:g}"
+        say(f"listening on {self.url} as {self.ids[0]}:{self.ids[1]} (speed {self.speed:g}x, "
+            f"SPR_K {self.params['SPR_K']:g}"
             f"{' writable' if 'SPR_K' not in self.read_only else ' read-only'}, "
             f"signing {'on' if self.link.sig else 'off'})")
         period = self.dt / self.speed
@@ -140,19 +201,22 @@ class SimStand:
                 if seconds and now - start >= seconds:
                     break
                 due = t0 + n * period
-                if now >= due:
+                if now >= due and not self.fault:
                     if now - due > 0.25:  # suspended or starved: skip, don't race
                         self.stats.overruns += 1
                         t0 = now - n * period
                     self._tick()
                     n += 1
                     continue
-                for m in self.link.poll(due - now):
+                wait = due - now if not self.fault else 0.05
+                if seconds:
+                    wait = min(wait, max(0.0, start + seconds - now))
+                for r in self.link.poll(wait):
                     try:
-                        self._handle(m)
+                        self._handle(r)
                     except (ValueError, TypeError, IndexError, KeyError) as e:
                         # a malformed request must not stop the stand
-                        say(f"ignored {m.get_type()}: {type(e).__name__}: {e}")
+                        say(f"ignored {r.type}: {type(e).__name__}: {e}")
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: a clean stop
             pass
         finally:
@@ -160,7 +224,7 @@ class SimStand:
         say(f"stopped after {self.stats.ticks} ticks, {self.stats.telemetry} telemetry frames, "
             f"{self.stats.param_sets} PARAM_SET ({self.stats.refused} refused), "
             f"{self.link.parser_stats.bad_frames} bad frames received, "
-            f"{self.stats.overruns} overruns")
+            f"{self.stats.overruns} overruns, {self.link.transport.refused} peers refused")
         return self.stats
 
     # -- parameters ---------------------------------------------------------------------
@@ -172,41 +236,54 @@ class SimStand:
     def _send_value(self, name: str) -> None:
         self.link.send(self._value_msg(name))
 
-    def _error(self, m, name: str, index: int, code: int) -> None:
-        """PARAM_ERROR to the sender of ``m``, then the unchanged value."""
+    def _error(self, r: Received, name: str, index: int, code: int) -> None:
+        """PARAM_ERROR to the sender of ``r``, then the unchanged value."""
         self.link.send(mavlink.MAVLink_param_error_message(
-            m.get_srcSystem(), m.get_srcComponent(), P.param_id(name), index, code))
+            *r.sender, P.param_id(name), index, code))
         if name in self.params:
             self._send_value(name)  # the unchanged value
 
     def _for_us(self, m) -> bool:
-        return m.target_system in (0, P.STAND_SYSID) and m.target_component in (
-            0, P.STAND_COMPID)
+        return m.target_system in (0, self.ids[0]) and m.target_component in (
+            0, self.ids[1])
 
-    def _handle(self, m) -> None:
-        t = m.get_type()
-        if t == "PARAM_REQUEST_LIST" and m.aspring_ok and self._for_us(m):
+    def _handle(self, r: Received) -> None:
+        t, m = r.type, r.msg
+        if t == "PARAM_REQUEST_LIST" and r.ok and self._for_us(m):
             for p in P.PARAMS:
                 self._send_value(p.name)
-        elif t == "PARAM_REQUEST_READ" and m.aspring_ok and self._for_us(m):
+        elif t == "PARAM_REQUEST_READ" and r.ok and self._for_us(m):
             name = m.param_id
             if m.param_index >= 0 and not name:
                 name = P.PARAMS[m.param_index].name if m.param_index < len(P.PARAMS) else ""
             if name in self.params:
                 self._send_value(name)
             else:
-                self._error(m, name, m.param_index, mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST)
+                self._error(r, name, m.param_index, mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST)
         elif t == "PARAM_SET" and self._for_us(m):
-            self._param_set(m)
+            self._param_set(r)
         elif t == "COMMAND_LONG" and self._for_us(m):
-            self._command(m)
+            self._command(r)
+        elif t == "FILE_TRANSFER_PROTOCOL" and self._for_us(m):
+            self._ftp_nak(r)
 
-    def _param_set(self, m) -> None:
+    def _ftp_nak(self, r: Received) -> None:
+        """MAVFTP is not offered: NAK every request (a ground station that tries FTP
+        for the parameters, as MAVProxy does, then uses the PARAM protocol)."""
+        req = bytes(r.msg.payload[:12])
+        seq, session, opcode = struct.unpack_from("<HBB", req)
+        reply = struct.pack("<HBBBBBBIB", (seq + 1) % 65536, session, P.FTP_NAK, 1, opcode,
+                            0, 0, 0, P.FTP_ERR_UNKNOWN_COMMAND)
+        self.link.send(mavlink.MAVLink_file_transfer_protocol_message(
+            0, *r.sender, list(reply.ljust(251, b"\0"))))
+
+    def _param_set(self, r: Received) -> None:
+        m = r.msg
         name, value = m.param_id, float(m.param_value)
         self.stats.param_sets += 1
         idx = P.PARAM_INDEX.get(name, -1)
         code = None
-        if not m.aspring_ok:
+        if not r.ok:
             code = mavlink.MAV_PARAM_ERROR_PERMISSION_DENIED
         elif name not in self.params:
             code = mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST
@@ -219,11 +296,12 @@ class SimStand:
         if code is not None:
             self.stats.refused += 1
             say(f"PARAM_SET {name}={value:.9g} refused: {P.PARAM_ERROR_TEXT[code]} "
-                f"(auth {m.aspring_auth})")
-            self._error(m, name, idx, code)
+                f"(auth {r.auth}, from {r.sender[0]}:{r.sender[1]})")
+            self._error(r, name, idx, code)
             return
         self.params[name] = P.f32(value)
-        say(f"PARAM_SET {name}={value:.9g} accepted (auth {m.aspring_auth})")
+        say(f"PARAM_SET {name}={value:.9g} accepted (auth {r.auth}, from "
+            f"{r.sender[0]}:{r.sender[1]})")
         self._send_value(name)
 
     def _limits(self, name: str) -> tuple[float, float]:
@@ -232,16 +310,18 @@ class SimStand:
         s = self.specs[name]
         return s.lo, s.hi
 
-    def _command(self, m) -> None:
+    def _command(self, r: Received) -> None:
+        m = r.msg
+
         def ack(result: int) -> None:
             self.link.send(mavlink.MAVLink_command_ack_message(
-                m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
+                m.command, result, 0, 0, *r.sender))
 
         if m.command != mavlink.MAV_CMD_DO_SET_ACTUATOR:
             ack(mavlink.MAV_RESULT_UNSUPPORTED)
             return
-        if not m.aspring_ok:
-            say(f"COMMAND_LONG DO_SET_ACTUATOR refused: unsigned (auth {m.aspring_auth})")
+        if not r.ok:
+            say(f"COMMAND_LONG DO_SET_ACTUATOR refused: unsigned (auth {r.auth})")
             ack(mavlink.MAV_RESULT_DENIED)
             return
         x = float(m.param1)
