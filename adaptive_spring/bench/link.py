@@ -21,7 +21,8 @@ without one or at a stream EOF, reported through ``on_event("lost", reason)``; t
 transport is then closed and reopened (a listening end just waits for the next
 peer). ``on_event("up", info)`` reports the first heartbeat and every resumption.
 
-EOF or a reset on a stream closes the transport and ``Link`` reopens it with
+``open_transport`` turns a pymavlink connection string into a transport. EOF or a
+reset on a stream closes the transport and ``Link`` reopens it with
 back-off (stock ``mavutil`` busy-loops on a TCP EOF). A tlog write that fails (disk
 full) stops the tlog and is kept in ``tlog_error`` for the caller to report.
 Times are ``time.monotonic()`` seconds.
@@ -29,6 +30,7 @@ Times are ``time.monotonic()`` seconds.
 
 from __future__ import annotations
 
+import os
 import selectors
 import struct
 import time
@@ -46,10 +48,40 @@ from adaptive_spring.bench.signing import (
     stream_of,
     verify_signature,
 )
-from adaptive_spring.bench.transport import Closed, TcpServer, Transport, Udp, open_transport
+from adaptive_spring.bench.sockets import TcpClient, TcpServer, Udp
+from adaptive_spring.bench.transport import Closed, Serial, Transport, resolve
+from adaptive_spring.errors import clip
 
 Ident = tuple[int, int]  # (sysid, compid)
 MAX_PARSERS = 64  # sources come and go (UDP ports, TCP peers): parsers kept at once
+
+
+def _hostport(rest: str, url: str) -> tuple[str, int]:
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or len(port) > 6:
+        raise BenchError(f"bad connection string {clip(url)!r}: expected HOST:PORT after "
+                         "the scheme")
+    return resolve(host, int(port), url)
+
+
+def open_transport(url: str) -> Transport:
+    """Open a transport from a pymavlink connection string (see ``transport``); a
+    malformed string is a one-line BenchError."""
+    for scheme in ("tcpin:", "tcp:", "udpin:", "udpout:", "udp:"):
+        if url.startswith(scheme):
+            host, port = _hostport(url[len(scheme):], url)
+            if scheme == "tcpin:":
+                return TcpServer(host, port)
+            if scheme == "tcp:":
+                return TcpClient(host, port)
+            return Udp(host, port, listen=scheme != "udpout:")
+    device, _, baud = url.partition(",")
+    if not device or (baud and not (baud.isdigit() and len(baud) <= 8)) or "\0" in url:
+        raise BenchError(f"bad connection string {clip(url)!r}: expected tcp:, tcpin:, "
+                         "udpin:, udpout: or DEVICE[,BAUD]")
+    if not os.path.exists(device):
+        raise BenchError(f"serial device {clip(device)} does not exist")
+    return Serial(device, int(baud or 115200))
 
 
 @dataclass(frozen=True, slots=True)
