@@ -34,11 +34,14 @@ def bench_cmd(*args: str) -> list[str]:
 class Proc:
     """A subprocess whose stdout/stderr lines are collected with arrival times."""
 
-    def __init__(self, cmd: list[str], *, name: str = "") -> None:
+    def __init__(self, cmd: list[str], *, name: str = "", stdin: bool = False,
+                 cwd: Path | None = None) -> None:
         self.name = name or Path(cmd[2] if len(cmd) > 2 else cmd[0]).name
         self.cmd = cmd
         self.p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                  text=True, env=env(), cwd=REPO, start_new_session=True)
+                                  stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
+                                  text=True, env=env(), cwd=cwd or REPO,
+                                  start_new_session=True)
         self.out: list[tuple[float, str]] = []
         self.err: list[tuple[float, str]] = []
         self._cv = threading.Condition()
@@ -54,6 +57,12 @@ class Proc:
                 self._cv.notify_all()
         with self._cv:
             self._cv.notify_all()
+
+    def send(self, line: str) -> None:
+        """Write one line to the process's stdin (``stdin=True``)."""
+        assert self.p.stdin is not None
+        self.p.stdin.write(line + "\n")
+        self.p.stdin.flush()
 
     @property
     def pid(self) -> int:
@@ -123,8 +132,9 @@ class ProcGroup:
     def __init__(self) -> None:
         self.procs: list[Proc] = []
 
-    def start(self, cmd: list[str], *, name: str = "") -> Proc:
-        p = Proc(cmd, name=name)
+    def start(self, cmd: list[str], *, name: str = "", stdin: bool = False,
+              cwd: Path | None = None) -> Proc:
+        p = Proc(cmd, name=name, stdin=stdin, cwd=cwd)
         self.procs.append(p)
         return p
 
