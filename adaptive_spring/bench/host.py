@@ -297,6 +297,9 @@ class Host:
                         first = time.monotonic()
                     elif time.monotonic() - start > wait:
                         break
+            end = time.monotonic() + 2 * P.HEARTBEAT_PERIOD_S
+            while self.fault.startswith("heartbeat") and time.monotonic() < end:
+                self.pump(0.05)  # the STATUSTEXT that explains it follows the heartbeat
         except KeyboardInterrupt:
             summary.interrupted = True
         finally:

@@ -14,6 +14,8 @@ from adaptive_spring.bench import protocol as P
 from adaptive_spring.bench.protocol import BenchError
 from adaptive_spring.bench.transport import MAX_PEERS, RECV_BYTES, TX_BACKLOG, Chunks, Transport
 
+ACCEPT_QUEUE = 256  # pending connections the kernel keeps, and accepted per poll at most
+
 
 class TcpClient(Transport):
     """``tcp:HOST:PORT``. Connection attempts are non-blocking, retried at most every
@@ -135,7 +137,7 @@ class TcpServer(Transport):
         except OSError as e:
             self.listener.close()
             raise BenchError(f"cannot listen on tcpin:{host}:{port}: {e.strerror}") from None
-        self.listener.listen(max_peers)
+        self.listener.listen(ACCEPT_QUEUE)  # not the peer cap: extras are accepted, closed
         self.listener.setblocking(False)
         self.url = f"tcpin:{host}:{self.listener.getsockname()[1]}"
         self.peers: dict[int, socket.socket] = {}  # by fileno, the parser's source key
@@ -157,7 +159,7 @@ class TcpServer(Transport):
             self.slots.alive[source] = time.monotonic()
 
     def _accept(self) -> None:
-        for _ in range(4 * self.slots.cap):  # bounded: a flood cannot hold the loop
+        for _ in range(ACCEPT_QUEUE):  # bounded: a flood cannot hold the loop
             try:
                 s, _ = self.listener.accept()
             except OSError:  # nothing pending, or out of descriptors: retry next poll
@@ -173,7 +175,6 @@ class TcpServer(Transport):
             self.peers[s.fileno()] = s
 
     def read(self) -> Chunks:
-        self._accept()
         out: Chunks = []
         gone = []
         for fd, p in self.peers.items():
@@ -189,6 +190,7 @@ class TcpServer(Transport):
                 gone.append(fd)
         for fd in gone:
             self._drop(fd)
+        self._accept()  # after the reads: slots of peers that left are free again
         if gone and not self.peers and not out:
             raise EOFError(f"{self.url}: peer closed the connection")
         return out

@@ -34,8 +34,9 @@ Semantics:
   ``FAULT_TRACKING_M`` from its reference (the stand has collapsed or is thrown
   about, e.g. ``--m 1e6``) is a fault. The stand then stops moving (no more physics
   steps and no telemetry), sends its heartbeat with MAV_STATE_CRITICAL and a
-  STATUSTEXT (severity CRITICAL, ``fault: <reason>``) after every heartbeat, and keeps
-  answering parameter requests.
+  STATUSTEXT (severity CRITICAL, e.g. ``twin diverged, t=-5.5s: h off its reference
+  by -0.11 m``) after every heartbeat, logs the full reason on stderr (``sim:
+  FAULT: ...``), and keeps answering parameter requests.
 - The stand logs one line per event on stderr (``sim: ...``), e.g. every PARAM_SET
   received and its outcome, so a test can tell what reached the stand.
 """
@@ -116,7 +117,7 @@ class SimStand:
         self.ids = ids
         self.col = {c: COLUMN_INDEX[c] for c in ("t", "h", "h_ref", "alpha", "alpha_dot",
                                                  "tau_motor")}
-        self.fault = ""
+        self.fault = self._fault_text = ""  # full reason (stderr), short (STATUSTEXT)
         self.stepper = Stepper(Stand(), scenario, k=self.params["SPR_K"], ref=self.ref)
         for _ in range(self.stepper.n_warm):  # sampled, so a divergence shows at once
             if self._check(self.stepper.tick()):
@@ -146,19 +147,23 @@ class SimStand:
 
         c = self.col
         why = divergence(self.stepper.stand.data, {})
+        short = "MuJoCo warning"
         if not why and not np.all(np.isfinite(row)):
-            why = "non-finite state"
-        if not why and abs(row[c["h"]] - row[c["h_ref"]]) > FAULT_TRACKING_M:
+            why = short = "non-finite state"
+        dh = row[c["h"]] - row[c["h_ref"]]
+        if not why and abs(dh) > FAULT_TRACKING_M:
             why = (f"slider height {row[c['h']]:.3f} m is more than {FAULT_TRACKING_M:g} m "
                    f"from its reference {row[c['h_ref']]:.3f} m")
+            short = f"h off its reference by {dh:+.2f} m"
         if why:
             self.fault = f"twin diverged at t = {row[c['t']]:.2f} s: {why}"
+            self._fault_text = f"twin diverged, t={row[c['t']]:.1f}s: {short}"
         return self.fault
 
     def _report_fault(self) -> None:
         say(f"FAULT: {self.fault}; stopped moving")
         self.link.system_status = mavlink.MAV_STATE_CRITICAL
-        self.link.beat_extra = [P.statustext_message(f"fault: {self.fault}")]
+        self.link.beat_extra = [P.statustext_message(self._fault_text)]
         self.link.send_heartbeat()
 
     def stop(self) -> None:
