@@ -82,8 +82,8 @@ def test_flood_then_full_rate(procs, tmp_path):
     assert s["rate_hz"] > 95, s
     sim.signal(2)
     assert sim.wait(30) == 0, sim.text()
-    _, m = sim.wait_line(r"(\d+) bad frames received, \d+ overruns, (\d+) peers refused",
-                         timeout=5)
+    _, m = sim.wait_line(r"(\d+) bad frames received, \d+ overruns, (\d+) peers refused, "
+                         r"0 idle peers evicted", timeout=5)
     assert int(m.group(1)) > 1000  # the garbage reached the parser
 
 

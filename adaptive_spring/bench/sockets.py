@@ -109,7 +109,7 @@ class _Slots:
     def __init__(self, cap: int) -> None:
         self.cap = cap
         self.alive: dict[object, float] = {}
-        self.refused = 0
+        self.refused = self.evicted = 0
 
     def admit(self, peer: object) -> object | None:
         """Make room for ``peer``. Returns the peer to evict, ``peer`` itself if it
@@ -119,6 +119,7 @@ class _Slots:
             return None
         oldest = min(self.alive, key=self.alive.__getitem__)
         if time.monotonic() - self.alive[oldest] > P.LINK_TIMEOUT_S:
+            self.evicted += 1
             del self.alive[oldest]
             self.alive[peer] = time.monotonic()
             return oldest
@@ -150,6 +151,10 @@ class TcpServer(Transport):
     @property
     def refused(self) -> int:
         return self.slots.refused
+
+    @property
+    def evicted(self) -> int:
+        return self.slots.evicted
 
     def waitables(self) -> list:
         return [self.listener, *self.peers.values()]
@@ -258,6 +263,10 @@ class Udp(Transport):
     @property
     def refused(self) -> int:
         return self.slots.refused
+
+    @property
+    def evicted(self) -> int:
+        return self.slots.evicted
 
     def forget_peers(self) -> None:
         self.slots.alive.clear()

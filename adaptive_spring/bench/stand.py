@@ -229,7 +229,8 @@ class SimStand:
         say(f"stopped after {self.stats.ticks} ticks, {self.stats.telemetry} telemetry frames, "
             f"{self.stats.param_sets} PARAM_SET ({self.stats.refused} refused), "
             f"{self.link.parser_stats.bad_frames} bad frames received, "
-            f"{self.stats.overruns} overruns, {self.link.transport.refused} peers refused")
+            f"{self.stats.overruns} overruns, {self.link.transport.refused} peers refused, "
+            f"{self.link.transport.evicted} idle peers evicted")
         return self.stats
 
     # -- parameters ---------------------------------------------------------------------

@@ -72,6 +72,11 @@ class Transport:
         """Peers refused because the server was full."""
         return 0
 
+    @property
+    def evicted(self) -> int:
+        """Peers dropped to make room, after ``LINK_TIMEOUT_S`` without a valid frame."""
+        return 0
+
 
 def resolve(host: str, port: int, url: str) -> tuple[str, int]:
     """(IPv4 address, port); BenchError for a port out of range or an unknown host."""
