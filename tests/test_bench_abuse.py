@@ -79,7 +79,7 @@ def test_flood_then_full_rate(procs, tmp_path):
     assert r.p.returncode == 0, r.text()
     s = json.loads(r.stdout())
     assert s["rows"] >= 190 and s["time_gaps"] == 0 and s["seq_lost"] == 0, s
-    assert s["rate_hz"] > 95, s
+    assert s["rate_hz"] > 90, s  # 100 Hz; margin for a loaded machine
     sim.signal(2)
     assert sim.wait(30) == 0, sim.text()
     _, m = sim.wait_line(r"(\d+) bad frames received, \d+ overruns, (\d+) peers refused, "

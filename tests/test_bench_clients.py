@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import signal
 import socket
 import sys
 import time
 from pathlib import Path
 
 import pytest
-from bench_helpers.procs import bench_cmd, to_host
+from bench_helpers.procs import bench_cmd, to_host, wait_rows, wait_until
 
 from adaptive_spring.bench import protocol as P
 from adaptive_spring.bench.protocol import mavlink  # sets MAVLINK20 before mavutil loads
@@ -90,26 +91,29 @@ def test_three_clients_see_every_param_value(procs, tmp_path, kind):
     connected; one sets SPR_REF, and all three receive its PARAM_VALUE."""
     sim, url = procs.sim(f"{kind}:127.0.0.1:0")
     out = tmp_path / "log.csv"
-    logger = procs.start(bench_cmd("log", "--connect", to_host(url), "--seconds", "3",
+    logger = procs.start(bench_cmd("log", "--connect", to_host(url), "--seconds", "120",
                                    "--out", str(out), "--json"), name="log")
     logger.wait_line(r"link up", timeout=30)
+    wait_rows(out, 50)  # logging: the PARAM_VALUE can only come from the set below
     watcher = _client(to_host(url), 200, 5)
     setter = _client(to_host(url), 201, 0)
     try:
         for ids in ("200:5", "201:0"):
-            sim.wait_line(rf"client {ids} connected", timeout=20)
+            sim.wait_line(rf"client {ids} connected", timeout=30)
         setter.mav.param_set_send(1, 1, b"SPR_REF", -2.5, mavlink.MAV_PARAM_TYPE_REAL32)
-        sim.wait_line(r"PARAM_SET SPR_REF=-2.5 accepted \(auth none, from 201:0\)", timeout=20)
+        sim.wait_line(r"PARAM_SET SPR_REF=-2.5 accepted \(auth none, from 201:0\)", timeout=30)
         _wait_param(setter, "SPR_REF", -2.5)
         _wait_param(watcher, "SPR_REF", -2.5)
     finally:
         watcher.close()
         setter.close()
-    assert logger.wait(40) == 0, logger.text()
+    tlog = out.with_suffix(".tlog")  # every frame the logger received, flushed per poll
+    wait_until(lambda: any(P.f32_close(v, -2.5) for v in _tlog_param_values(tlog, "SPR_REF")),
+               timeout=30, what="the PARAM_VALUE in the logger's tlog")
+    logger.signal(signal.SIGINT)
+    assert logger.wait(30) == 130, logger.text()
     s = json.loads(logger.stdout())
-    assert s["rows"] >= 250 and s["time_gaps"] == 0, s
-    assert any(P.f32_close(v, -2.5) for v in _tlog_param_values(out.with_suffix(".tlog"),
-                                                                  "SPR_REF")), s
+    assert s["rows"] >= 50 and s["time_gaps"] == 0 and s["seq_lost"] == 0, s
 
 
 def test_signing_not_ids_decides(procs, tmp_path):

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import signal
 import time
 
 import numpy as np
 import pytest
-from bench_helpers.procs import bench_cmd, read_csv, to_host
+from bench_helpers.procs import bench_cmd, read_csv, to_host, wait_rows, wait_until
 
 from adaptive_spring.bench import protocol as P
+from adaptive_spring.bench.record import LOG_COLUMNS
 
 
 def params(procs, url) -> dict:
@@ -28,14 +30,23 @@ def test_set_reaches_target_at_rate_limit(procs, tmp_path):
     before = params(procs, host)
     assert before == {p.name: P.f32(p.default) for p in P.PARAMS}
     out = tmp_path / "ramp.csv"
-    logger = procs.start(bench_cmd("log", "--connect", host, "--seconds", "3.5", "--out",
+    logger = procs.start(bench_cmd("log", "--connect", host, "--seconds", "120", "--out",
                                    str(out)), name="log")
-    logger.wait_line(r"link up", timeout=20)
-    time.sleep(0.8)
-    s = procs.run(bench_cmd("set", "--connect", host, "SPR_REF=-2.5"), timeout=20)
+    logger.wait_line(r"link up", timeout=30)
+    wait_rows(out, 50)  # some rows before the set
+    s = procs.run(bench_cmd("set", "--connect", host, "SPR_REF=-2.5"), timeout=60)
     assert s.p.returncode == 0, s.text()
     assert "SPR_REF = -2.5" in s.stdout() and "read back" in s.stdout()
-    assert logger.wait(30) == 0, logger.text()
+
+    col = LOG_COLUMNS.index("spring_ref")
+
+    def settled() -> bool:  # 20 rows at the target after the ramp
+        lines = out.read_text().splitlines()[-21:-1]
+        return len(lines) == 20 and all(float(x.split(",")[col]) == P.f32(-2.5) for x in lines)
+
+    wait_until(settled, timeout=60, what="spring_ref at the target")
+    logger.signal(signal.SIGINT)
+    assert logger.wait(30) == 130, logger.text()
     d = read_csv(out)
     t, ref = np.array(d["t"]), np.array(d["spring_ref"])
     assert ref[0] == pytest.approx(-2.2, abs=1e-6)

@@ -171,6 +171,8 @@ class TcpServer(Transport):
                 return
             s.setblocking(False)
             s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            if len(self.peers) >= self.slots.cap:
+                self._reap()
             evict = self.slots.admit(s.fileno())
             if evict == s.fileno():
                 s.close()
@@ -178,6 +180,18 @@ class TcpServer(Transport):
             if evict is not None:
                 self._drop(evict)
             self.peers[s.fileno()] = s
+
+    def _reap(self) -> None:
+        """Drop peers that have already closed (a flood's connections queue up behind
+        the accept, and would otherwise hold every slot until their EOF is read)."""
+        for fd, p in list(self.peers.items()):
+            try:
+                if p.recv(1, socket.MSG_PEEK) == b"":
+                    self._drop(fd)
+            except BlockingIOError:
+                pass
+            except OSError:
+                self._drop(fd)
 
     def read(self) -> Chunks:
         out: Chunks = []
@@ -277,6 +291,18 @@ class Udp(Transport):
 
     def waitables(self) -> list:
         return [self.sock]
+
+    def _reap(self) -> None:
+        """Drop peers that have already closed (a flood's connections queue up behind
+        the accept, and would otherwise hold every slot until their EOF is read)."""
+        for fd, p in list(self.peers.items()):
+            try:
+                if p.recv(1, socket.MSG_PEEK) == b"":
+                    self._drop(fd)
+            except BlockingIOError:
+                pass
+            except OSError:
+                self._drop(fd)
 
     def read(self) -> Chunks:
         out: Chunks = []

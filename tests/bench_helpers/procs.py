@@ -197,3 +197,26 @@ def read_csv(path: Path) -> dict[str, list[float]]:
         for c, v in zip(cols, line.split(","), strict=True):
             data[c].append(float(v))
     return data
+
+
+def csv_rows(path: Path) -> int:
+    """Data rows on disk now (a CSV being written; a torn last line not counted)."""
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        return 0
+    return max(0, text.count("\n") - 1)
+
+
+def wait_until(cond, *, timeout: float, what: str, every: float = 0.05) -> None:
+    """Poll ``cond()`` until true; AssertionError naming ``what`` after ``timeout`` s."""
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(every)
+
+
+def wait_rows(path: Path, n: int, *, timeout: float = 60.0) -> None:
+    """Wait until the CSV at ``path`` has at least ``n`` data rows."""
+    wait_until(lambda: csv_rows(path) >= n, timeout=timeout, what=f"{n} rows in {path}")
