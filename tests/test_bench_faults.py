@@ -185,7 +185,7 @@ def test_pending_set_resent_on_resume(procs, capfd):
         th.join(60)
         assert not th.is_alive()
         assert result.get("value") == pytest.approx(-2.5), result
-        assert "accepted" in [line for _, line in sim2.err if "PARAM_SET" in line][0]
+        sim2.wait_line(r"PARAM_SET SPR_REF=-2.5 accepted", timeout=15)  # via the re-send
     finally:
         host.close()
     assert "re-sending pending SPR_REF=-2.5" in capfd.readouterr().err

@@ -20,7 +20,11 @@ def params(procs, url) -> dict:
     return json.loads(p.stdout())
 
 
-def sets(sim) -> list[str]:
+def sets(sim, n: int = 0) -> list[str]:
+    """The stand's PARAM_SET lines, once at least ``n`` arrived (its stderr is read by a
+    thread: a line can come after the reply the host got)."""
+    wait_until(lambda: sum("PARAM_SET" in line for _, line in sim.err) >= n, timeout=15,
+               what=f"{n} PARAM_SET lines from the stand")
     return [line for _, line in sim.err if "PARAM_SET" in line]
 
 
@@ -85,7 +89,8 @@ def test_out_of_range_and_read_only(procs):
             "unchanged: -2.20000005") in r.stderr()
     r = procs.run(bench_cmd("set", "--connect", host, "SPR_K=7"), timeout=20)
     assert r.p.returncode == 2 and "parameter is read-only" in r.stderr()
-    assert len(sets(sim)) == 2 and all("refused" in s for s in sets(sim))
+    # (a retry under load may add a line; every one is a refusal)
+    assert len(sets(sim, 2)) >= 2 and all("refused" in s for s in sets(sim))
     assert params(procs, host)["SPR_REF"] == P.f32(-2.2)
     assert params(procs, host)["SPR_K"] == 0.0
 

@@ -5,14 +5,18 @@ from __future__ import annotations
 import json
 import socket
 
-from bench_helpers.procs import bench_cmd, to_host
+from bench_helpers.procs import bench_cmd, to_host, wait_until
 
 from adaptive_spring.bench import protocol as P
 from adaptive_spring.bench.protocol import mavlink
 from adaptive_spring.bench.signing import signing_time_now
 
 
-def refusals(sim) -> list[str]:
+def refusals(sim, n: int = 0) -> list[str]:
+    """The stand's PARAM_SET lines, once at least ``n`` arrived (its stderr is read by a
+    thread: a line can come after the reply the host got)."""
+    wait_until(lambda: sum("PARAM_SET" in line for _, line in sim.err) >= n, timeout=15,
+               what=f"{n} PARAM_SET lines from the stand")
     return [line for _, line in sim.err if "PARAM_SET" in line]
 
 
@@ -31,7 +35,7 @@ def test_signed_sets(procs, tmp_path):
     assert "stand refused SPR_REF=-2.5: permission denied" in r.stderr()
     assert "unchanged: -2.20000005" in r.stderr()
     assert ("refused: permission denied (unsigned or badly signed) (auth unsigned, "
-            "from 255:190)") in refusals(sim)[-1]
+            "from 255:190)") in refusals(sim, 1)[-1]
 
     # a wrong key: the stand's frames fail our check, ours fail the stand's
     r = procs.run(bench_cmd("set", "--connect", host, "--key-file", str(wrong), "--wait", "2",
@@ -51,7 +55,7 @@ def test_signed_sets(procs, tmp_path):
                             "SPR_REF=-2.5"), timeout=20)
     assert r.p.returncode == 0, r.text()
     assert "SPR_REF = -2.5" in r.stdout()
-    lines = refusals(sim)
+    lines = refusals(sim, 3)  # refused (unsigned), refused (forged), accepted
     assert any("SPR_REF=-1.70000005 refused" in x and "bad-signature" in x for x in lines)
     assert "accepted (auth signed, from 255:190)" in lines[-1]
 
