@@ -538,13 +538,19 @@ def _result(
     return result
 
 
-def _reason(data: mujoco.MjData, warnings: _Warnings, log: dict[str, np.ndarray]) -> str:
-    """Why a run diverged ("" if it did not): a MuJoCo warning or a non-finite log."""
+def mujoco_warning(data: mujoco.MjData) -> str:
+    """The first warning MuJoCo counted in ``data`` as one line ("" if none)."""
     for i, w in enumerate(data.warning):
         if w.number > 0:
             name = mujoco.mjtWarning(i).name
-            text = f"MuJoCo warning {name} ({w.number}x, last info {w.lastinfo})"
-            return f"{text}: {warnings.first}" if warnings.first else text
+            return f"MuJoCo warning {name} ({w.number}x, last info {w.lastinfo})"
+    return ""
+
+
+def _reason(data: mujoco.MjData, warnings: _Warnings, log: dict[str, np.ndarray]) -> str:
+    """Why a run diverged ("" if it did not): a MuJoCo warning or a non-finite log."""
+    if text := mujoco_warning(data):
+        return f"{text}: {warnings.first}" if warnings.first else text
     if warnings.count:
         return f"MuJoCo warning: {warnings.first}"
     for name, col in log.items():

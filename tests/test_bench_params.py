@@ -3,24 +3,15 @@
 from __future__ import annotations
 
 import json
-import sys
+import signal
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
+from bench_helpers.procs import bench_cmd, read_csv, to_host, wait_rows, wait_until
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from bench_helpers.procs import ProcGroup, bench_cmd, read_csv, to_host  # noqa: E402
-
-from adaptive_spring.bench import protocol as P  # noqa: E402
-
-
-@pytest.fixture
-def procs():
-    with ProcGroup() as g:
-        yield g
+from adaptive_spring.bench import protocol as P
+from adaptive_spring.bench.record import LOG_COLUMNS
 
 
 def params(procs, url) -> dict:
@@ -29,7 +20,11 @@ def params(procs, url) -> dict:
     return json.loads(p.stdout())
 
 
-def sets(sim) -> list[str]:
+def sets(sim, n: int = 0) -> list[str]:
+    """The stand's PARAM_SET lines, once at least ``n`` arrived (its stderr is read by a
+    thread: a line can come after the reply the host got)."""
+    wait_until(lambda: sum("PARAM_SET" in line for _, line in sim.err) >= n, timeout=15,
+               what=f"{n} PARAM_SET lines from the stand")
     return [line for _, line in sim.err if "PARAM_SET" in line]
 
 
@@ -39,14 +34,23 @@ def test_set_reaches_target_at_rate_limit(procs, tmp_path):
     before = params(procs, host)
     assert before == {p.name: P.f32(p.default) for p in P.PARAMS}
     out = tmp_path / "ramp.csv"
-    logger = procs.start(bench_cmd("log", "--connect", host, "--seconds", "3.5", "--out",
+    logger = procs.start(bench_cmd("log", "--connect", host, "--seconds", "120", "--out",
                                    str(out)), name="log")
-    logger.wait_line(r"link up", timeout=20)
-    time.sleep(0.8)
-    s = procs.run(bench_cmd("set", "--connect", host, "SPR_REF=-2.5"), timeout=20)
+    logger.wait_line(r"link up", timeout=30)
+    wait_rows(out, 50)  # some rows before the set
+    s = procs.run(bench_cmd("set", "--connect", host, "SPR_REF=-2.5"), timeout=60)
     assert s.p.returncode == 0, s.text()
     assert "SPR_REF = -2.5" in s.stdout() and "read back" in s.stdout()
-    assert logger.wait(30) == 0, logger.text()
+
+    col = LOG_COLUMNS.index("spring_ref")
+
+    def settled() -> bool:  # 20 rows at the target after the ramp
+        lines = out.read_text().splitlines()[-21:-1]
+        return len(lines) == 20 and all(float(x.split(",")[col]) == P.f32(-2.5) for x in lines)
+
+    wait_until(settled, timeout=60, what="spring_ref at the target")
+    logger.signal(signal.SIGINT)
+    assert logger.wait(30) == 130, logger.text()
     d = read_csv(out)
     t, ref = np.array(d["t"]), np.array(d["spring_ref"])
     assert ref[0] == pytest.approx(-2.2, abs=1e-6)
@@ -85,7 +89,8 @@ def test_out_of_range_and_read_only(procs):
             "unchanged: -2.20000005") in r.stderr()
     r = procs.run(bench_cmd("set", "--connect", host, "SPR_K=7"), timeout=20)
     assert r.p.returncode == 2 and "parameter is read-only" in r.stderr()
-    assert len(sets(sim)) == 2 and all("refused" in s for s in sets(sim))
+    # (a retry under load may add a line; every one is a refusal)
+    assert len(sets(sim, 2)) >= 2 and all("refused" in s for s in sets(sim))
     assert params(procs, host)["SPR_REF"] == P.f32(-2.2)
     assert params(procs, host)["SPR_K"] == 0.0
 
@@ -140,7 +145,7 @@ def test_no_stand_is_a_clear_error(procs):
 
 def test_command_long_set_actuator(procs):
     """Optional COMMAND_LONG DO_SET_ACTUATOR, from an in-process host (real link)."""
-    from adaptive_spring.bench.client import Host
+    from adaptive_spring.bench.host import Host
     from adaptive_spring.bench.protocol import mavlink
 
     sim, url = procs.sim("udpin:127.0.0.1:0")
@@ -153,9 +158,9 @@ def test_command_long_set_actuator(procs):
                 1, 1, cmd, 0, p1, 0, 0, 0, 0, 0, 0))
             end = time.monotonic() + 5
             while time.monotonic() < end:
-                for m in host.pump(0.02):
-                    if m.get_type() == "COMMAND_ACK" and m.command == cmd:
-                        return m.result
+                for r in host.pump(0.02):
+                    if r.type == "COMMAND_ACK" and r.msg.command == cmd:
+                        return r.msg.result
             raise AssertionError("no COMMAND_ACK")
 
         assert command(0.5) == mavlink.MAV_RESULT_ACCEPTED

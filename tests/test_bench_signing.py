@@ -4,27 +4,19 @@ from __future__ import annotations
 
 import json
 import socket
-import sys
-from pathlib import Path
 
-import pytest
+from bench_helpers.procs import bench_cmd, to_host, wait_until
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from bench_helpers.procs import ProcGroup, bench_cmd, to_host  # noqa: E402
-
-from adaptive_spring.bench import protocol as P  # noqa: E402
-from adaptive_spring.bench.link import signing_time_now  # noqa: E402
-from adaptive_spring.bench.protocol import mavlink  # noqa: E402
+from adaptive_spring.bench import protocol as P
+from adaptive_spring.bench.protocol import mavlink
+from adaptive_spring.bench.signing import signing_time_now
 
 
-@pytest.fixture
-def procs():
-    with ProcGroup() as g:
-        yield g
-
-
-def refusals(sim) -> list[str]:
+def refusals(sim, n: int = 0) -> list[str]:
+    """The stand's PARAM_SET lines, once at least ``n`` arrived (its stderr is read by a
+    thread: a line can come after the reply the host got)."""
+    wait_until(lambda: sum("PARAM_SET" in line for _, line in sim.err) >= n, timeout=15,
+               what=f"{n} PARAM_SET lines from the stand")
     return [line for _, line in sim.err if "PARAM_SET" in line]
 
 
@@ -42,8 +34,8 @@ def test_signed_sets(procs, tmp_path):
     assert r.p.returncode == 2
     assert "stand refused SPR_REF=-2.5: permission denied" in r.stderr()
     assert "unchanged: -2.20000005" in r.stderr()
-    assert "refused: permission denied (unsigned or badly signed) (auth unsigned)" in (
-        refusals(sim)[-1])
+    assert ("refused: permission denied (unsigned or badly signed) (auth unsigned, "
+            "from 255:190)") in refusals(sim, 1)[-1]
 
     # a wrong key: the stand's frames fail our check, ours fail the stand's
     r = procs.run(bench_cmd("set", "--connect", host, "--key-file", str(wrong), "--wait", "2",
@@ -63,9 +55,9 @@ def test_signed_sets(procs, tmp_path):
                             "SPR_REF=-2.5"), timeout=20)
     assert r.p.returncode == 0, r.text()
     assert "SPR_REF = -2.5" in r.stdout()
-    lines = refusals(sim)
+    lines = refusals(sim, 3)  # refused (unsigned), refused (forged), accepted
     assert any("SPR_REF=-1.70000005 refused" in x and "bad-signature" in x for x in lines)
-    assert "accepted (auth signed)" in lines[-1]
+    assert "accepted (auth signed, from 255:190)" in lines[-1]
 
     # a signed log: telemetry verified, nothing rejected
     out = tmp_path / "signed.csv"
