@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import signal
 import socket
 import sys
@@ -18,7 +19,8 @@ from bench_helpers.procs import bench_cmd, to_host, wait_rows, wait_until
 from adaptive_spring.bench import protocol as P
 from adaptive_spring.bench.protocol import mavlink  # sets MAVLINK20 before mavutil loads
 
-HAVE_MAVPROXY = importlib.util.find_spec("MAVProxy") is not None
+# `make test` installs MAVProxy; only a hand-made environment may lack it, never CI.
+HAVE_MAVPROXY = importlib.util.find_spec("MAVProxy") is not None or bool(os.environ.get("CI"))
 
 
 @pytest.mark.skipif(not HAVE_MAVPROXY, reason="MAVProxy is not installed here; CI installs "

@@ -164,3 +164,14 @@ def test_sweep_command_line_override_reaches_every_row(tmp_path):
         ("a", 0.03, 1.88), ("b", 0.03, 0.94),
     ]  # fmt: skip
     assert main(["sweep", str(p), "--out", str(out), "--A", "nan"]) == 2
+
+
+def test_bench_sim_task_options_come_from_the_schema():
+    from adaptive_spring.bench.cli import SIM_FIELDS, bench_app
+
+    opts = _options(get_command(bench_app).commands["sim"])
+    for name in SIM_FIELDS:
+        f = SCHEMA.by_name[name]
+        assert opts[f.option].default == f.default, name
+        assert f.help in opts[f.option].help and f.unit in opts[f.option].help
+    assert set(SIM_FIELDS) == {"m", "T", "A", "h0"}

@@ -21,6 +21,9 @@ import typer
 
 from adaptive_spring.bench import protocol as P
 from adaptive_spring.bench.protocol import BenchError
+from adaptive_spring.scenario import Scenario, scenario_options
+
+SIM_FIELDS = ("m", "T", "A", "h0")  # the task; the stand keeps the default numerics
 
 bench_app = typer.Typer(help="MAVLink bridge to the test stand, and a simulated stand.",
                         no_args_is_help=True)
@@ -72,16 +75,12 @@ def _host(connect: str, key_file: Path | None, target: str | None, wait: float, 
 
 
 @bench_app.command()
+@scenario_options(only=SIM_FIELDS)
 def sim(
     listen: Annotated[str, typer.Option(
         "--listen", help="connection string to serve on, e.g. tcpin:127.0.0.1:5760, "
         "udpin:127.0.0.1:14550, /dev/ttyUSB0,115200")],
     speed: Annotated[float, typer.Option("--speed", help="stand time per wall time")] = 1.0,
-    # -- scenario options (fields of experiment.Scenario) ----------------------------
-    m: Annotated[float, typer.Option("--m", help="upper-body mass, kg")] = 4.1,
-    T: Annotated[float, typer.Option("--T", help="period, s")] = 1.88,
-    A: Annotated[float, typer.Option("--A", help="amplitude, m")] = 0.05,
-    h0: Annotated[float, typer.Option("--h0", help="mean base height, m")] = 0.2,
     # -- the stand ----------------------------------------------------------------------
     spring_k: Annotated[float, typer.Option(
         "--spring-k", help="installed spring stiffness SPR_K, N*m/rad (0: spring "
@@ -98,21 +97,17 @@ def sim(
                                        min=1, max=255)] = P.STAND_SYSID,
     compid: Annotated[int, typer.Option("--compid", help="the stand's MAVLink component "
                                         "id", min=1, max=255)] = P.STAND_COMPID,
+    *,
+    scenario: Scenario,  # from the schema's options (--m, --T, --A, --h0), validated
 ) -> None:
     """Run the simulated stand (the MuJoCo twin) on a MAVLink link."""
     from adaptive_spring.bench.stand import SimStand
-    from adaptive_spring.experiment import Scenario
 
-    scenario_opts = {"m": m, "T": T, "A": A, "h0": h0}
-    for name, value in scenario_opts.items():
-        _number(f"--{name}", value)
     _number("--speed", speed, lo=0, lo_open=True, hi=1e3)
     _number("--seconds", seconds, lo=0, hi=1e9)
     _number("--spring-k", spring_k)
     if spring_ref is not None:
         _number("--spring-ref", spring_ref)
-    scenario = Scenario(**scenario_opts)
-    scenario.validate()
     key = _key(key_file)
     _sigterm_as_interrupt()
     stand = SimStand(listen=listen, scenario=scenario, speed=speed, spring_k=spring_k,
