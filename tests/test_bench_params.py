@@ -174,6 +174,6 @@ def test_command_long_set_actuator(procs):
 
 def test_bad_scenario_is_a_clear_error(procs):
     r = procs.run(bench_cmd("sim", "--listen", "tcpin:127.0.0.1:0", "--T", "-1"), timeout=30)
-    assert r.p.returncode == 2 and r.stderr().startswith("error: T must be")
+    assert r.p.returncode == 2 and r.stderr().startswith("error: --T must be")
     r = procs.run(bench_cmd("sim", "--listen", "tcpin:127.0.0.1:0", "--speed", "0"), timeout=30)
     assert r.p.returncode == 2 and "--speed" in r.stderr()
