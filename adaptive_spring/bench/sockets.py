@@ -127,7 +127,26 @@ class _Slots:
         return peer
 
 
-class TcpServer(Transport):
+class _CappedServer(Transport):
+    """A server transport with a cap on its peers (``slots``): what it refused and evicted,
+    and which peers are alive."""
+
+    slots: _Slots
+
+    @property
+    def refused(self) -> int:
+        return self.slots.refused
+
+    @property
+    def evicted(self) -> int:
+        return self.slots.evicted
+
+    def mark_alive(self, source: object) -> None:
+        if source in self.slots.alive:
+            self.slots.alive[source] = time.monotonic()
+
+
+class TcpServer(_CappedServer):
     """``tcpin:HOST:PORT``: up to ``max_peers`` peers; everything written goes to all."""
 
     def __init__(self, host: str, port: int, *, max_peers: int = MAX_PEERS) -> None:
@@ -148,20 +167,8 @@ class TcpServer(Transport):
     def connected(self) -> bool:
         return bool(self.peers)
 
-    @property
-    def refused(self) -> int:
-        return self.slots.refused
-
-    @property
-    def evicted(self) -> int:
-        return self.slots.evicted
-
     def waitables(self) -> list:
         return [self.listener, *self.peers.values()]
-
-    def mark_alive(self, source: object) -> None:
-        if source in self.slots.alive:
-            self.slots.alive[source] = time.monotonic()
 
     def _accept(self) -> None:
         for _ in range(ACCEPT_QUEUE):  # bounded: a flood cannot hold the loop
@@ -237,7 +244,7 @@ class TcpServer(Transport):
         self.listener.close()
 
 
-class Udp(Transport):
+class Udp(_CappedServer):
     """``udpin`` binds and sends to up to ``max_peers`` addresses heard from in the
     last ``LINK_TIMEOUT_S`` (a valid frame refreshes an address); ``udpout`` sends to
     a fixed peer."""
@@ -274,35 +281,11 @@ class Udp(Transport):
     def connected(self) -> bool:
         return bool(self._live())
 
-    @property
-    def refused(self) -> int:
-        return self.slots.refused
-
-    @property
-    def evicted(self) -> int:
-        return self.slots.evicted
-
     def forget_peers(self) -> None:
         self.slots.alive.clear()
 
-    def mark_alive(self, source: object) -> None:
-        if source in self.slots.alive:
-            self.slots.alive[source] = time.monotonic()
-
     def waitables(self) -> list:
         return [self.sock]
-
-    def _reap(self) -> None:
-        """Drop peers that have already closed (a flood's connections queue up behind
-        the accept, and would otherwise hold every slot until their EOF is read)."""
-        for fd, p in list(self.peers.items()):
-            try:
-                if p.recv(1, socket.MSG_PEEK) == b"":
-                    self._drop(fd)
-            except BlockingIOError:
-                pass
-            except OSError:
-                self._drop(fd)
 
     def read(self) -> Chunks:
         out: Chunks = []
