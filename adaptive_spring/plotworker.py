@@ -20,6 +20,14 @@ import signal
 import sys
 from collections.abc import Callable
 
+_stopping = False  # set in the worker by close()'s SIGTERM
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    global _stopping
+    _stopping = True
+    raise KeyboardInterrupt
+
 
 def run_and_exit(job: Callable[[], object]) -> None:
     """Run ``job`` in a forked child and leave with its status, never unwinding into the
@@ -31,7 +39,11 @@ def run_and_exit(job: Callable[[], object]) -> None:
     except KeyboardInterrupt:
         code = 130
     except BaseException as e:  # noqa: BLE001 - reported; the parent sees the status
-        print(f"error: background job failed: {e}", file=sys.stderr)
+        # A stop that lands inside an extension module's import surfaces as another
+        # error ("initialization failed"): a stopped worker has nothing to report.
+        if not _stopping:
+            print(f"error: background job failed: {e}", file=sys.stderr)
+        code = 130 if _stopping else 1
     finally:
         os._exit(code)
 
@@ -122,7 +134,7 @@ def _read_exact(f, n: int) -> bytes:
 
 def _serve(rfd: int, preload: str | None) -> None:
     # SIGTERM from close() stops this process and, through the handler, its jobs.
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _on_sigterm)
     children: list[int] = []
     try:
         if preload:

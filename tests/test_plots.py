@@ -4,6 +4,7 @@ late, in forked processes, atomically."""
 from __future__ import annotations
 
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -88,3 +89,25 @@ def test_worker_runs_any_module_level_job_and_stops_a_running_one(tmp_path):
     t = time.monotonic()
     w.close()
     assert time.monotonic() - t < 30
+
+
+def _init_that_fails_when_stopped() -> None:
+    """A preload that is stopped mid-way and then fails the way an extension module's
+    import does when a signal lands inside it."""
+    Path(os.environ["ASPRING_TEST_READY"]).write_text("ready")
+    try:
+        signal.pause()  # until close()'s SIGTERM
+    except KeyboardInterrupt:
+        raise ImportError("initialization failed") from None
+
+
+def test_a_worker_stopped_during_its_preload_says_nothing(tmp_path, capfd, monkeypatch):
+    ready = tmp_path / "ready"
+    monkeypatch.setenv("ASPRING_TEST_READY", str(ready))
+    worker = PlotWorker.start(preload=f"{__name__}:_init_that_fails_when_stopped")
+    deadline = time.monotonic() + 60
+    while not ready.exists():
+        assert time.monotonic() < deadline, "the worker never started its preload"
+        time.sleep(0.01)
+    worker.close()
+    assert capfd.readouterr().err == ""
