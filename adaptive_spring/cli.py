@@ -208,9 +208,10 @@ def simulate(
 
 
 def _register_plugins() -> None:
-    from adaptive_spring import fit_cli, replay_cli
+    from adaptive_spring import adapt_cli, fit_cli, replay_cli
     from adaptive_spring.bench import cli as bench_cli
 
+    adapt_cli.register(app)
     fit_cli.register(app)
     replay_cli.register(app)
     bench_cli.register(app)

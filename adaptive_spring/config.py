@@ -325,13 +325,14 @@ def _loader() -> type:
     return _loader_class()
 
 
-def load_text(text: str, *, source: str = "<config>", overrides: dict | None = None) -> SweepConfig:
-    """Parse and validate the text of a sweep config (``overrides``: see parse_config)."""
+def load_yaml(text: str, *, source: str = "<config>") -> object:
+    """Parse YAML text with the rules of the module docstring (YAML 1.2 core scalars, no
+    duplicate keys, bounded nesting and alias expansion); one-line ConfigError."""
     import yaml
 
     loader = _loader()(text)
     try:
-        data = loader.get_single_data()
+        return loader.get_single_data()
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -339,7 +340,11 @@ def load_text(text: str, *, source: str = "<config>", overrides: dict | None = N
         raise ConfigError(f"{source}: malformed YAML{where}: {clip(problem, 120)}") from None
     finally:
         loader.dispose()
-    return parse_config(data, source=source, overrides=overrides)
+
+
+def load_text(text: str, *, source: str = "<config>", overrides: dict | None = None) -> SweepConfig:
+    """Parse and validate the text of a sweep config (``overrides``: see parse_config)."""
+    return parse_config(load_yaml(text, source=source), source=source, overrides=overrides)
 
 
 def load_config(path: Path | str, *, overrides: dict | None = None) -> SweepConfig:

@@ -1,0 +1,445 @@
+"""``aspring adapt``: five spring policies on one timeline of the MuJoCo twin.
+
+The timeline (:mod:`adaptive_spring.timeline`) runs in MuJoCo one control tick at a
+time (:class:`TimelineStepper`, an ``experiment.Stepper`` whose references follow the
+timeline). Each policy runs on its own compiled ``Stand``, in its own thread:
+
+- ``none``: no spring;
+- ``fixed``: the start spring ``(k0, alpha0_0)``, never moved: ``k0`` is the timeline's
+  ``k`` (``fit``: the closed-form optimum of the first phase's task) and ``alpha0_0`` the
+  first phase's constrained optimum for ``k0`` (the closed form itself when it lies in
+  ``ref_range``);
+- ``adaptive``: ``estimator.SpringEstimator`` and ``policy.SpringPolicy`` per control
+  sample, starting at the start spring;
+- ``esc``: model-free extremum seeking on the measured knee power per cycle, starting
+  at the start spring (:class:`EscConfig`);
+- ``oracle``: at each phase start the phase's constrained optimum, set at once (not rate
+  limited: it is the lower bound). The optimum is computed from a no-spring run of the
+  phase's task (``experiment.run_batch``, steady, at most 10 s logged): the exact
+  least-squares optimum within ``ref_range`` (and ``k_range`` for the adjustable
+  mechanism; fixed k: ``k0``), ``policy.constrained_optimum``, then refined as the
+  sweep refines: the same optimum of the torque the knee needed (motor + spring) in a
+  run with that spring, kept when its run uses less energy. Its ``range_limited`` and
+  ``alpha0_needed`` are the phase's in the tables.
+
+Per tick ``i`` (t = i*dt): a phase start first changes the mass (``Stand.set_mass``,
+with the MuJoCo state kept: ``mj_setConst`` overwrites qpos) and, for the oracle, the
+spring; then the stand is sampled with the spring installed at that tick and stepped one
+control period; then the policy sees the sample and its command is installed for the
+next tick. Adjustment energy is ``policy.adjust_energy`` of each tick's move of alpha0
+(k changes are not costed). The commands are rate limited and kept in ``ref_range`` by
+``SpringPolicy.step`` for ``adaptive`` and ``esc``.
+
+Energy per cycle (cycles: ``Timeline.cycles``): ``E_knee = K*sum(tau_motor**2)*dt`` over
+the cycle's samples, ``E_adjust`` the adjustment energy of its ticks, ``E_total`` their
+sum, J. Per phase: sums over its whole cycles; ``P_settled`` the mean total power over
+the last half of them (``cycles[n//2:]``); ``cycles_to_converge`` the first cycle from
+which on every cycle has ``E_total <= E_total(oracle) + 0.01*E_total(none)`` (same
+cycle), None if never.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from adaptive_spring import estimator as est_lib
+from adaptive_spring import policy as pol_lib
+from adaptive_spring.errors import SimulationError
+from adaptive_spring.estimator import Stats
+from adaptive_spring.experiment import (
+    COLUMN_INDEX,
+    LOG_COLUMNS,
+    STOP,
+    Interrupted,
+    Job,
+    RunResult,
+    Stepper,
+    _capture_warnings,
+    require_ok,
+    run_batch,
+)
+from adaptive_spring.fit import fit_spring
+from adaptive_spring.model import Stand
+from adaptive_spring.policy import Target, adjust_energy, constrained_optimum
+from adaptive_spring.timeline import Timeline
+from adaptive_spring.trajectory import leg_ik, position_control
+
+POLICIES = ("none", "fixed", "adaptive", "esc", "oracle")
+ORACLE_LOG_S = 10.0  # logged seconds of each phase's no-spring run
+CONVERGE_TOL = 0.01  # of E_total(none), per cycle
+_ALPHA, _TAU = COLUMN_INDEX["alpha"], COLUMN_INDEX["tau_motor"]
+
+
+@dataclass(frozen=True)
+class EscConfig:
+    """Extremum seeking on alpha0 (both mechanisms; k stays at k0).
+
+    Per pair of cycles the setpoint is ``theta + dither`` for one cycle and ``theta -
+    dither`` for the next (square-wave perturbation); the measured knee powers P+ and P-
+    of the two cycles are demodulated into the gradient ``g = (P+ - P-)/(2*dither)``
+    (W/rad) and theta steps by ``-gain*g``, at most ``max_step`` rad. dither: rad. gain:
+    rad^2/W; the default is about 0.45 times the Newton step of this stand, whose knee
+    power has a curvature ``2*K*k^2`` of about 220 W/rad^2 in alpha0 at k = 7.1 N*m/rad
+    (the model's only use: choosing a gain). max_step: rad.
+    """
+
+    dither: float = 0.05
+    gain: float = 0.002
+    max_step: float = 0.2
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What the policies start from: k0, alpha0_0 (the start spring), the oracle's
+    target per phase, and the no-spring fit of the first phase (k, alpha0)."""
+
+    k0: float
+    alpha0_0: float
+    targets: tuple[Target, ...]
+    fit_k: float
+    fit_alpha0: float
+
+
+@dataclass
+class PolicyRun:
+    """One policy over the logged timeline, per tick (n,): alpha (rad), tau (N*m, knee
+    motor), k and alpha0 installed at the sample (N*m/rad, rad), e_adjust (J, of the move
+    after the sample), range_limited, alpha0_needed (rad) of the policy's last target."""
+
+    name: str
+    alpha: np.ndarray
+    tau: np.ndarray
+    k: np.ndarray
+    alpha0: np.ndarray
+    e_adjust: np.ndarray
+    range_limited: np.ndarray
+    alpha0_needed: np.ndarray
+    wall_s: float = 0.0
+
+
+@dataclass
+class AdaptResult:
+    """All policies on one timeline: runs, the plan, per-cycle rows and per-phase
+    summaries (``phases[i]["policies"][name]``), wall time."""
+
+    timeline: Timeline
+    plan: Plan
+    runs: dict[str, PolicyRun]
+    cycles: list[dict] = field(default_factory=list)
+    phases: list[dict] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def to_json(self) -> dict:
+        """``{"phases": [{"index", "scenario", "policies": {name: {...}}}]}``; NaN -> null."""
+        keys = ("E_knee", "E_adjust", "E_total", "P_settled", "cycles_to_converge", "k_end",
+                "alpha0_end")  # fmt: skip
+        out = []
+        for ph in self.phases:
+            pols = {n: {k: _json(v[k]) for k in keys} for n, v in ph["policies"].items()}
+            out.append({"index": ph["index"], "scenario": ph["scenario"], "policies": pols})
+        return {"phases": out}
+
+
+def _json(v: object) -> object:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+class TimelineStepper(Stepper):
+    """A Stepper whose references follow a timeline (``Timeline.reference``); it starts
+    at ``t = -warmup`` of the first phase, in the pose a fixed-task run starts in."""
+
+    def __init__(self, stand: Stand, timeline: Timeline, *, k: float = 0.0, ref: float = 0.0):
+        super().__init__(stand, timeline.first, k=k, ref=ref)
+        self.timeline = timeline
+
+    def _refs(self, i: int) -> tuple[float, float, np.ndarray]:
+        b = i - i % self.BLOCK
+        if b != self._block_start:
+            t = (np.arange(b, b + self.BLOCK) - self.n_warm) / self.scenario.control_rate
+            h, hdot = self.timeline.reference(t)
+            q, qdot = leg_ik(h, hdot)
+            self._h, self._alpha, self._ctrl = h, q[:, 2], position_control(q, qdot)
+            self._block_start = b
+        j = i - b
+        return self._h[j], self._alpha[j], self._ctrl[j]
+
+
+def set_mass_keep_state(stand: Stand, mass: float) -> None:
+    """Change the upper-body mass between ticks without disturbing the motion."""
+    m, d = stand.model, stand.data
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    warm = d.qacc_warmstart.copy()
+    stand.set_mass(mass)
+    mujoco.mj_setState(m, d, state, spec)
+    d.qacc_warmstart[:] = warm
+
+
+# -- the plan: start spring and oracle targets -----------------------------------------------
+def _target(tl: Timeline, stats: Stats, ref: float, k0: float) -> Target:
+    sp = tl.spring
+    if sp.adjustable_k:
+        t = constrained_optimum(stats=stats, ref=ref, ref_range=sp.ref_range, k_range=sp.k_range)
+    else:
+        t = constrained_optimum(stats=stats, ref=ref, ref_range=sp.ref_range, k_fixed=k0)
+    if t is None:
+        raise SimulationError("oracle: the no-spring run gives a degenerate least squares")
+    return t
+
+
+def _stats(run: RunResult) -> tuple[Stats, float]:
+    """Least-squares sums of the torque the knee needed (motor + spring) on the angle,
+    over the run's whole-cycle window, and their angle reference (rad)."""
+    a = run.windowed("alpha")
+    tau = run.windowed("tau_motor") + run.windowed("tau_spring")
+    ref = float(a.mean())
+    return Stats.of(a - ref, tau), ref
+
+
+def make_plan(tl: Timeline, *, nthread: int = 5) -> Plan:
+    """No-spring runs of each phase's task (in parallel), the start spring and the
+    oracle's targets (see the module docstring)."""
+    scenarios = []
+    for p in tl.phases:
+        s = p.scenario
+        dur = max(min(s.duration, ORACLE_LOG_S), s.T)
+        scenarios.append(type(s)(**{**s.to_dict(), "duration": dur}))
+    stands = [Stand() for _ in scenarios]
+    runs = [require_ok(r) for r in run_batch([Job(st, s) for st, s in zip(stands, scenarios,
+                                                                          strict=True)],
+                                             nthread=nthread)]  # fmt: skip
+    data = [_stats(r) for r in runs]
+    f = fit_spring(alpha=runs[0].windowed("alpha"), tau=runs[0].windowed("tau_motor"),
+                   dt=tl.dt, K=tl.first.K)  # fmt: skip
+    if tl.spring.k is not None:
+        k0 = tl.spring.k
+    elif f.k > 0:
+        k0 = float(np.clip(f.k, *tl.spring.k_range)) if tl.spring.adjustable_k else f.k
+    else:
+        raise SimulationError(f"k: fit gives k = {f.k:.4g} <= 0 for the first phase: no "
+                              "passive spring helps; give k as a number")  # fmt: skip
+    start = constrained_optimum(stats=data[0][0], ref=data[0][1], ref_range=tl.spring.ref_range,
+                                k_fixed=k0)  # fmt: skip
+    first = [_target(tl, s, ref, k0) for s, ref in data]
+    # Refinement (as the sweep's): the motion changes once the spring is in, so refit on
+    # a run with the first target installed and keep the better of the two.
+    jobs = [Job(st, s, k=t.k, ref=t.alpha0) for st, s, t in zip(stands, scenarios, first,
+                                                               strict=True)]  # fmt: skip
+    spring_runs = [require_ok(r) for r in run_batch(jobs, nthread=nthread)]
+    second = [_target(tl, *_stats(r), k0) for r in spring_runs]
+    jobs = [Job(st, s, k=t.k, ref=t.alpha0) for st, s, t in zip(stands, scenarios, second,
+                                                               strict=True)]  # fmt: skip
+    refined_runs = [require_ok(r) for r in run_batch(jobs, nthread=nthread)]
+    targets = tuple(b if rb.E < ra.E else a for a, b, ra, rb in zip(first, second, spring_runs,
+                                                                     refined_runs, strict=True))
+    return Plan(k0, start.alpha0, targets, f.k, f.alpha0)
+
+
+# -- one policy --------------------------------------------------------------------------------
+def _policy_config(tl: Timeline) -> pol_lib.PolicyConfig:
+    sp = tl.spring
+    return pol_lib.default_config(mechanism=sp.mechanism, ref_range=sp.ref_range,
+                                  rate_max=sp.rate_max, k_range=sp.k_range,
+                                  k_rate_max=sp.k_rate_max, dt=tl.dt)  # fmt: skip
+
+
+def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = None,
+               stand: Stand | None = None,
+               cancel: threading.Event | None = None) -> PolicyRun:  # fmt: skip
+    """Simulate one policy over the timeline (see the module docstring). Raises
+    Interrupted within 256 ticks of ``experiment.STOP`` or ``cancel`` being set,
+    SimulationError when the simulation diverges."""
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}")
+    wall = time.perf_counter()
+    stand = stand or Stand()
+    esc = esc or EscConfig()
+    dt, n = tl.dt, tl.n_ticks
+    K = tl.first.K
+    starts = {round(p.start / dt): p.index for p in tl.phases[1:]}
+    phase_of_tick, cyc_of_tick, _ = tl.cycles()
+    if name == "none":
+        k, a0 = 0.0, 0.0
+    elif name == "oracle":
+        k, a0 = plan.targets[0].k, plan.targets[0].alpha0
+    else:
+        k, a0 = plan.k0, plan.alpha0_0
+    log = {c: np.full(n, np.nan) for c in ("alpha", "tau", "k", "alpha0", "e_adjust",
+                                           "alpha0_needed")}  # fmt: skip
+    limited = np.zeros(n, dtype=bool)
+    policy = estimator = None
+    if name in ("adaptive", "esc"):
+        policy = pol_lib.SpringPolicy(config=_policy_config(tl), k0=k, alpha0_0=a0)
+    if name == "adaptive":
+        estimator = est_lib.SpringEstimator(config=est_lib.default_config(dt=dt))
+    # esc state: theta, the sign of the current dither, the power of the "+" cycle
+    theta, sign, p_plus = a0, 1.0, math.nan
+    lo, hi = tl.spring.ref_range
+    if name == "esc":
+        policy.goal_alpha0 = min(max(theta + esc.dither, lo), hi)
+    cyc_sum, cyc_n, last_cyc = 0.0, 0, (0, 0)
+    row = np.empty(len(LOG_COLUMNS))
+    with _capture_warnings() as warnings:
+        stepper = TimelineStepper(stand, tl, k=k, ref=a0)
+        stepper.advance(stepper.n_warm)
+        for i in range(n):
+            if i % 256 == 0 and (STOP.is_set() or (cancel is not None and cancel.is_set())):
+                raise Interrupted("run stopped")
+            e_adj = 0.0
+            if i in starts:
+                p = tl.phases[starts[i]]
+                set_mass_keep_state(stand, p.scenario.m)
+                if name == "oracle":
+                    t = plan.targets[p.index]
+                    e_adj = adjust_energy(alpha=float(stand.data.qpos[stand.knee_qpos]), k=t.k,
+                                          a0_from=a0, a0_to=t.alpha0, dt=dt)  # fmt: skip
+                    k, a0 = t.k, t.alpha0
+                    stand.set_spring(k=k, ref=a0)
+            stepper.tick(row)
+            alpha, tau = float(row[_ALPHA]), float(row[_TAU])
+            if warnings.count or not (math.isfinite(alpha) and math.isfinite(tau)):
+                raise SimulationError(f"adapt {tl.name}, policy {name}: the simulation diverged "
+                                      f"at t = {i * dt:.2f} s {warnings.first}".rstrip())
+            log["alpha"][i], log["tau"][i], log["k"][i], log["alpha0"][i] = alpha, tau, k, a0
+            if name in ("adaptive", "esc"):
+                if name == "adaptive":
+                    e = estimator.update(alpha=alpha, tau_motor=tau, k_installed=k,
+                                         alpha0_installed=a0)  # fmt: skip
+                    cmd = policy.step(estimate=e)
+                else:
+                    c = (int(phase_of_tick[i]), int(cyc_of_tick[i]))
+                    if c != last_cyc and cyc_n:
+                        P = K * cyc_sum / cyc_n  # knee power of the cycle just ended, W
+                        if sign > 0:
+                            p_plus = P
+                        elif math.isfinite(p_plus):
+                            g = (p_plus - P) / (2 * esc.dither)
+                            theta -= max(-esc.max_step, min(esc.max_step, esc.gain * g))
+                            theta = min(max(theta, lo), hi)
+                        sign = -sign
+                        policy.goal_alpha0 = min(max(theta + sign * esc.dither, lo), hi)
+                        cyc_sum, cyc_n = 0.0, 0
+                    last_cyc = c
+                    cyc_sum += tau * tau
+                    cyc_n += 1
+                    cmd = policy.step()
+                e_adj += adjust_energy(alpha=alpha, k=k, a0_from=a0, a0_to=cmd.alpha0, dt=dt)
+                k, a0 = cmd.k, cmd.alpha0
+                limited[i], log["alpha0_needed"][i] = cmd.range_limited, cmd.alpha0_needed
+                stand.set_spring(k=k, ref=a0)
+            elif name == "oracle" or name == "fixed":
+                t = plan.targets[int(phase_of_tick[i])]
+                limited[i], log["alpha0_needed"][i] = t.range_limited, t.alpha0_needed
+            log["e_adjust"][i] = e_adj
+    return PolicyRun(name, log["alpha"], log["tau"], log["k"], log["alpha0"], log["e_adjust"],
+                     limited, log["alpha0_needed"], time.perf_counter() - wall)  # fmt: skip
+
+
+# -- the whole command ----------------------------------------------------------------------
+def run_timeline(tl: Timeline, *, esc: EscConfig | None = None, nthread: int = 5,
+                 policies: tuple[str, ...] = POLICIES) -> AdaptResult:  # fmt: skip
+    """The plan, then every policy in its own thread; returns the summarised result."""
+    wall = time.perf_counter()
+    plan = make_plan(tl, nthread=nthread)
+    cancel = threading.Event()
+    if nthread > 1:
+        pool = ThreadPoolExecutor(max_workers=min(nthread, len(policies)))
+        try:
+            runs = list(pool.map(lambda p: run_policy(p, tl, plan, esc=esc, cancel=cancel),
+                                 policies))  # fmt: skip
+        except BaseException:
+            cancel.set()  # the other policies stop at their next check
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown()
+    else:
+        runs = [run_policy(p, tl, plan, esc=esc) for p in policies]
+    result = AdaptResult(tl, plan, {r.name: r for r in runs})
+    summarise(result)
+    result.wall_s = time.perf_counter() - wall
+    return result
+
+
+def cycle_rows(tl: Timeline, run: PolicyRun) -> list[dict]:
+    """One row per whole cycle of ``run`` (the ``cycles.csv`` columns)."""
+    phase, cyc, _ = tl.cycles()
+    dt, K = tl.dt, tl.first.K
+    rows = []
+    keys = phase * 100_000 + cyc
+    valid = cyc >= 0
+    order = np.flatnonzero(valid)
+    if not order.size:
+        return rows
+    cuts = np.flatnonzero(np.diff(keys[order]) != 0) + 1
+    for seg in np.split(order, cuts):
+        e_knee = K * float(np.sum(run.tau[seg] ** 2)) * dt
+        e_adj = float(np.sum(run.e_adjust[seg]))
+        last = seg[-1]
+        rows.append({
+            "policy": run.name, "phase": int(phase[seg[0]]), "cycle": int(cyc[seg[0]]),
+            "t_start": float(seg[0] * dt), "E_knee": e_knee, "E_adjust": e_adj,
+            "E_total": e_knee + e_adj, "k": float(run.k[last]), "alpha0": float(run.alpha0[last]),
+            "t_end": float((last + 1) * dt), "P_total": (e_knee + e_adj) / (seg.size * dt),
+            "range_limited": bool(run.range_limited[last]),
+            "alpha0_needed": float(run.alpha0_needed[last]),
+        })  # fmt: skip
+    return rows
+
+
+def converge_cycle(mine: list[float], oracle: list[float], none: list[float]) -> int | None:
+    """First index from which on ``mine <= oracle + CONVERGE_TOL*none``; None if never."""
+    ok = [m <= o + CONVERGE_TOL * z for m, o, z in zip(mine, oracle, none, strict=True)]
+    if not ok or not ok[-1]:
+        return None
+    j = len(ok)
+    while j > 0 and ok[j - 1]:
+        j -= 1
+    return j
+
+
+def summarise(result: AdaptResult) -> None:
+    """Fill ``result.cycles`` and ``result.phases`` from the runs."""
+    tl = result.timeline
+    rows = {n: cycle_rows(tl, r) for n, r in result.runs.items()}
+    result.cycles = [r for n in result.runs for r in rows[n]]
+    phase_idx, _, whole = tl.cycles()
+    result.phases = []
+    for p in tl.phases:
+        per: dict[str, list[dict]] = {n: [r for r in rows[n] if r["phase"] == p.index]
+                                      for n in rows}  # fmt: skip
+        target = result.plan.targets[p.index]
+        pols = {}
+        for n, cs in per.items():
+            run = result.runs[n]
+            end = int(np.flatnonzero(phase_idx == p.index)[-1])
+            half = cs[len(cs) // 2:]
+            dur = sum(c["t_end"] - c["t_start"] for c in half)
+            conv = None
+            if "oracle" in per and "none" in per:
+                conv = converge_cycle([c["E_total"] for c in cs],
+                                      [c["E_total"] for c in per["oracle"]],
+                                      [c["E_total"] for c in per["none"]])  # fmt: skip
+            pols[n] = {
+                "E_knee": sum(c["E_knee"] for c in cs),
+                "E_adjust": sum(c["E_adjust"] for c in cs),
+                "E_total": sum(c["E_total"] for c in cs),
+                "P_settled": sum(c["E_total"] for c in half) / dur if dur > 0 else math.nan,
+                "cycles_to_converge": conv,
+                "k_end": float(run.k[end]), "alpha0_end": float(run.alpha0[end]),
+                "n_cycles": len(cs),
+                "range_limited": bool(target.range_limited),
+                "alpha0_needed": float(target.alpha0_needed),
+            }  # fmt: skip
+        result.phases.append({"index": p.index, "start": p.start, "n_cycles": whole[p.index],
+                              "scenario": p.scenario.to_dict(), "policies": pols,
+                              "oracle": {"k": target.k, "alpha0": target.alpha0}})  # fmt: skip
