@@ -1,0 +1,265 @@
+"""aspring adapt: timelines, the five policies on the twin, result files and errors.
+
+The simulations are short (phases of 8-20 s) so the module stays at a few seconds; the
+issue's full-length targets are measured by benchmarks/adapt_timeline.py.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from adaptive_spring.adapt import (
+    POLICIES,
+    converge_cycle,
+    run_timeline,
+    set_mass_keep_state,
+)
+from adaptive_spring.cli import main
+from adaptive_spring.errors import ConfigError
+from adaptive_spring.experiment import Stepper, references
+from adaptive_spring.model import Stand
+from adaptive_spring.scenario import Scenario
+from adaptive_spring.timeline import load_timeline, parse_timeline
+
+TASK = {"m": 4.1, "T": 1.88, "A": 0.05, "h0": 0.2}
+
+
+def timeline(*phases: dict, adjustable: bool = False, **spring) -> object:
+    spring = {"k": "fit", "adjustable_k": adjustable, "ref_range": [-2.8, -1.6],
+              "rate_max": 0.5, **spring}  # fmt: skip
+    return parse_timeline({"name": "t", "spring": spring, "phases": list(phases)})
+
+
+@pytest.fixture(scope="module")
+def load_step():
+    """Fixed k, 4.1 -> 6.0 kg: the range holds the 6 kg optimum (alpha0 -3.1 needed)."""
+    return run_timeline(timeline({"duration": 8, **TASK}, {"duration": 22, "m": 6.0}))
+
+
+@pytest.fixture(scope="module")
+def period_step_adjustable():
+    return run_timeline(
+        timeline({"duration": 8, **TASK}, {"duration": 16, "T": 0.94}, adjustable=True)
+    )
+
+
+# -- the timeline ------------------------------------------------------------------------------
+def test_reference_is_continuous_and_starts_as_a_fixed_task_run():
+    tl = timeline({"duration": 5, **TASK}, {"duration": 5, "T": 0.94},
+                  {"duration": 5, "A": 0.08, "h0": 0.17})  # fmt: skip
+    dt = 1e-4
+    t = np.arange(-tl.first.warmup, tl.end, dt)
+    h, hdot = tl.reference(t)
+    # no jump in position or rate; the rate is the derivative of the position
+    # (an A step at once would jump by up to 0.03 m, a T step the rate by 0.17 m/s)
+    assert np.abs(np.diff(h)).max() <= 1.01 * np.abs(hdot).max() * dt
+    assert np.abs(np.diff(hdot)).max() < 1e-3
+    assert np.abs(np.diff(h) / dt - 0.5 * (hdot[1:] + hdot[:-1])).max() < 1e-5
+    warm = t < 0
+    np.testing.assert_array_equal(h[warm], references(tl.first, t[warm])[0])
+    # after the blend each phase is its own sine: T = 0.94 has twice the rate of phase
+    phi = tl.phase_angle(np.array([6.0, 7.0]))
+    assert np.diff(phi)[0] == pytest.approx(2 * np.pi / 0.94)
+    phase, cyc, whole = tl.cycles()
+    assert whole[1] == 5 and cyc[phase == 1].max() == 4
+
+
+def test_phases_inherit_unnamed_fields():
+    tl = timeline({"duration": 8, **TASK}, {"duration": 10, "m": 6.0}, {"T": 0.94})
+    s = [p.scenario for p in tl.phases]
+    assert (s[1].m, s[1].T, s[1].A) == (6.0, 1.88, 0.05)
+    assert (s[2].m, s[2].T, s[2].duration) == (6.0, 0.94, 10.0)
+    assert [p.start for p in tl.phases] == [0.0, 8.0, 18.0]
+
+
+def test_mass_change_keeps_the_motion():
+    st = Stand()
+    stepper = Stepper(st, Scenario())
+    stepper.advance(30)
+    q, v = st.data.qpos.copy(), st.data.qvel.copy()
+    set_mass_keep_state(st, 6.0)
+    assert st.mass == 6.0
+    np.testing.assert_array_equal(st.data.qpos, q)
+    np.testing.assert_array_equal(st.data.qvel, v)
+
+
+BAD = {
+    "empty phase list": ({"phases": []}, "phases: the phase list is empty"),
+    "no phases": ({}, "phases: missing"),
+    "negative duration": ({"phases": [{"duration": -3}]}, "phases[0].duration must be a finite"),
+    "later negative duration": ({"phases": [{"duration": 5}, {"duration": -1}]},
+                                "phases[1].duration must be"),
+    "unreachable phase": ({"phases": [{"duration": 5}, {"duration": 5, "h0": 0.5}]},
+                          "phases[1]: h0=0.5 m with A=0.05 m spans"),
+    "shorter than a period": ({"phases": [{"duration": 1.0}]}, "shorter than one period"),
+    "ref_range min = max": ({"spring": {"ref_range": [-2, -2]}, "phases": [{"duration": 5}]},
+                            "spring.ref_range: min -2 must be below max -2"),
+    "ref_range min > max": ({"spring": {"ref_range": [-1.6, -2.8]},
+                             "phases": [{"duration": 5}]}, "spring.ref_range: min -1.6"),
+    "ref_range not a pair": ({"spring": {"ref_range": [-2]}, "phases": [{"duration": 5}]},
+                             "spring.ref_range: must be a list [min, max]"),
+    "rate_max = 0": ({"spring": {"rate_max": 0}, "phases": [{"duration": 5}]},
+                     "spring.rate_max must be a finite number > 0, got 0"),
+    "rate_max < 0": ({"spring": {"rate_max": -0.5}, "phases": [{"duration": 5}]},
+                     "spring.rate_max must be a finite number > 0"),
+    "nan mass": ({"phases": [{"duration": 5, "m": math.nan}]}, "phases[0].m must be a finite"),
+    "nan k": ({"spring": {"k": math.nan}, "phases": [{"duration": 5}]}, "spring.k must be"),
+    "k word": ({"spring": {"k": "fat"}, "phases": [{"duration": 5}]}, "spring.k: must be 'fit'"),
+    "unknown phase key": ({"phases": [{"duration": 5, "mass": 6}]}, "phases[0].mass: unknown"),
+    "unknown spring key": ({"spring": {"kk": 1}, "phases": [{"duration": 5}]},
+                           "spring.kk: unknown key"),
+    "unknown top key": ({"phase": [], "phases": [{"duration": 5}]}, "phase: unknown key"),
+    "null field": ({"phases": [{"duration": 5, "m": None}]}, "phases[0].m: must not be null"),
+    "numerics later": ({"phases": [{"duration": 5}, {"duration": 5, "timestep": 0.002}]},
+                       "phases[1].timestep: numerics are set in the first phase only"),
+    "blend longer than a phase": ({"blend": 6, "phases": [{"duration": 5}, {"duration": 5}]},
+                                  "phases[1].duration: 5 s is shorter than the blend"),
+    "adjustable_k not bool": ({"spring": {"adjustable_k": "yes"}, "phases": [{"duration": 5}]},
+                              "spring.adjustable_k: must be true or false"),
+    "phases not a list": ({"phases": {"duration": 5}}, "phases: must be a list"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_timeline_one_line_error(case):
+    doc, msg = BAD[case]
+    with pytest.raises(ConfigError) as e:
+        parse_timeline({"name": "bad", **doc}, source="x.yaml")
+    text = str(e.value)
+    assert "\n" not in text and text.startswith("x.yaml: ")
+    assert msg in text, text
+
+
+def test_bad_timeline_file_through_the_cli(tmp_path, capsys):
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: bad\nspring: {rate_max: .nan}\nphases:\n  - {duration: 5}\n")
+    rc = main(["adapt", str(path), "--out", str(tmp_path / "out")])
+    out, err = capsys.readouterr()
+    assert rc == 2 and out == ""
+    assert err.startswith("error: ") and err.count("\n") == 1
+    assert "spring.rate_max must be a finite number > 0, got nan" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", ["load_step", "period_step", "amp_step"])
+@pytest.mark.parametrize("suffix", ["", "_adjustable"])
+def test_example_configs_load(name, suffix):
+    from conftest import ROOT
+
+    tl = load_timeline(ROOT / "configs" / f"{name}{suffix}.yaml")
+    assert tl.name == name + suffix and tl.spring.adjustable_k == bool(suffix)
+    first, second = tl.phases[0].scenario, tl.phases[1].scenario
+    change = {"load_step": ("m", 4.1, 6.0), "period_step": ("T", 1.88, 0.94),
+              "amp_step": ("A", 0.05, 0.08)}[name]  # fmt: skip
+    assert (getattr(first, change[0]), getattr(second, change[0])) == change[1:]
+
+
+# -- the policies -------------------------------------------------------------------------------
+@pytest.mark.parametrize("fixture", ["load_step", "period_step_adjustable"])
+def test_commands_stay_in_range_and_under_the_rate_limit(fixture, request):
+    r = request.getfixturevalue(fixture)
+    sp, dt = r.timeline.spring, r.timeline.dt
+    lo, hi = sp.ref_range
+    moved = 0
+    for name in ("adaptive", "esc", "fixed"):
+        a0 = r.runs[name].alpha0  # the alpha0 installed at each tick
+        assert np.all(np.isfinite(a0))
+        assert a0.min() >= lo and a0.max() <= hi, name
+        assert np.abs(np.diff(a0)).max() <= sp.rate_max * dt * (1 + 1e-9), name
+        k = r.runs[name].k
+        assert k.min() >= sp.k_range[0] and k.max() <= sp.k_range[1]
+        assert np.abs(np.diff(k)).max() <= sp.k_rate_max * dt * (1 + 1e-9), name
+        moved += int(np.count_nonzero(np.diff(a0)))
+    assert moved > 100  # the limits were exercised, not vacuous
+
+
+def test_adaptive_converges_after_the_mass_step_and_beats_fixed(load_step):
+    ph = load_step.phases[1]
+    assert ph["scenario"]["m"] == 6.0
+    p = ph["policies"]
+    assert p["adaptive"]["cycles_to_converge"] is not None
+    assert p["adaptive"]["cycles_to_converge"] <= 8
+    assert p["adaptive"]["P_settled"] <= 1.10 * p["oracle"]["P_settled"]
+    assert p["adaptive"]["P_settled"] <= 0.5 * p["fixed"]["P_settled"]
+    assert p["adaptive"]["E_total"] < p["fixed"]["E_total"]
+    assert p["adaptive"]["E_adjust"] > 0  # the move is costed
+    assert p["adaptive"]["alpha0_end"] == pytest.approx(-2.8)  # held by the range
+    assert p["fixed"]["range_limited"] and p["fixed"]["alpha0_needed"] < -2.8
+
+
+@pytest.mark.parametrize("fixture", ["load_step", "period_step_adjustable"])
+def test_oracle_is_the_lower_bound_of_settled_power(fixture, request):
+    r = request.getfixturevalue(fixture)
+    for ph in r.phases:
+        p = ph["policies"]
+        for name in POLICIES:
+            # 1 %: the oracle's refined closed form is not the exact optimum of the run
+            assert p["oracle"]["P_settled"] <= 1.01 * p[name]["P_settled"], (ph["index"], name)
+
+
+def test_adjustable_mechanism_moves_k(period_step_adjustable):
+    p = period_step_adjustable.phases[1]["policies"]
+    assert p["oracle"]["k_end"] > 1.5 * p["fixed"]["k_end"]  # T halved: a stiffer spring
+    assert p["adaptive"]["k_end"] == pytest.approx(p["oracle"]["k_end"], rel=0.1)
+    assert p["adaptive"]["P_settled"] <= 1.10 * p["oracle"]["P_settled"]
+
+
+def test_cycle_energies_add_up(load_step):
+    rows = [c for c in load_step.cycles if c["policy"] == "adaptive"]
+    for c in rows:
+        assert c["E_total"] == pytest.approx(c["E_knee"] + c["E_adjust"])
+    total = sum(c["E_total"] for c in rows if c["phase"] == 1)
+    assert total == pytest.approx(load_step.phases[1]["policies"]["adaptive"]["E_total"])
+    n = load_step.phases[1]["n_cycles"]
+    assert [c["cycle"] for c in rows if c["phase"] == 1] == list(range(n))
+
+
+def test_converge_cycle_is_the_last_entry_into_tolerance():
+    oracle, none = [1.0] * 6, [100.0] * 6
+    assert converge_cycle([5, 1.5, 1.9, 3, 1.2, 1.0], oracle, none) == 4
+    assert converge_cycle([1, 1, 1, 1, 1, 1], oracle, none) == 0
+    assert converge_cycle([1, 1, 1, 1, 1, 3], oracle, none) is None
+
+
+# -- the command --------------------------------------------------------------------------------
+def test_cli_json_shape_and_files(tmp_path, capsys):
+    path = tmp_path / "short.yaml"
+    path.write_text(
+        "name: short\nspring: {k: fit, adjustable_k: false, ref_range: [-2.8, -1.6], "
+        "rate_max: 0.5}\nphases:\n  - {duration: 6, m: 4.1, T: 1.88, A: 0.05, h0: 0.2}\n"
+        "  - {duration: 8, m: 6.0}\n"
+    )
+    out_dir = tmp_path / "res"
+    rc = main(["adapt", str(path), "--out", str(out_dir), "--json"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert list(doc) == ["phases"] and len(doc["phases"]) == 2
+    for i, ph in enumerate(doc["phases"]):
+        assert list(ph) == ["index", "scenario", "policies"] and ph["index"] == i
+        assert ph["scenario"] == {**Scenario().to_dict(), **TASK, "duration": [6.0, 8.0][i],
+                                  "m": [4.1, 6.0][i]}  # fmt: skip
+        assert list(ph["policies"]) == list(POLICIES)
+        for v in ph["policies"].values():
+            assert list(v) == ["E_knee", "E_adjust", "E_total", "P_settled",
+                               "cycles_to_converge", "k_end", "alpha0_end"]  # fmt: skip
+    assert doc["phases"][1]["policies"]["none"]["k_end"] == 0.0
+    names = sorted(p.name for p in out_dir.iterdir())
+    assert names == ["cycles.csv", "fig_adapt.png", "metadata.json", "table.csv", "table.md"]
+    with open(out_dir / "cycles.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:9] == ["policy", "phase", "cycle", "t_start", "E_knee", "E_adjust",
+                           "E_total", "k", "alpha0"]  # fmt: skip
+    assert {r[0] for r in rows[1:]} == set(POLICIES)
+    with open(out_dir / "table.csv") as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == 2 * len(POLICIES)
+    assert {"range_limited", "alpha0_needed", "P_settled", "cycles_to_converge"} <= set(table[0])
+    meta = json.loads((out_dir / "metadata.json").read_text())
+    assert len(meta["config_sha256"]) == 64 and meta["versions"]["mujoco"]
+    assert (out_dir / "fig_adapt.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
