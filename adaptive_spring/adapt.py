@@ -12,7 +12,7 @@ timeline). Each policy runs on its own compiled ``Stand``, in its own thread:
 - ``adaptive``: ``estimator.SpringEstimator`` and ``policy.SpringPolicy`` per control
   sample, starting at the start spring;
 - ``esc``: model-free extremum seeking on the measured knee power per cycle, starting
-  at the start spring (:class:`EscConfig`);
+  at the start spring (:class:`ExtremumSeeker`, :class:`EscConfig`);
 - ``oracle``: at each phase start the phase's constrained optimum, set at once (not rate
   limited: it is the lower bound). The optimum is computed from a no-spring run of the
   phase's task (``experiment.run_batch``, steady, at most 10 s logged): the exact
@@ -79,20 +79,84 @@ _ALPHA, _TAU = COLUMN_INDEX["alpha"], COLUMN_INDEX["tau_motor"]
 
 @dataclass(frozen=True)
 class EscConfig:
-    """Extremum seeking on alpha0 (both mechanisms; k stays at k0).
+    """Extremum seeking on the measured knee power per cycle (:class:`ExtremumSeeker`).
 
-    Per pair of cycles the setpoint is ``theta + dither`` for one cycle and ``theta -
-    dither`` for the next (square-wave perturbation); the measured knee powers P+ and P-
-    of the two cycles are demodulated into the gradient ``g = (P+ - P-)/(2*dither)``
-    (W/rad) and theta steps by ``-gain*g``, at most ``max_step`` rad. dither: rad. gain:
-    rad^2/W; the default is about 0.45 times the Newton step of this stand, whose knee
-    power has a curvature ``2*K*k^2`` of about 220 W/rad^2 in alpha0 at k = 7.1 N*m/rad
-    (the model's only use: choosing a gain). max_step: rad.
+    dither, gain, max_step: of alpha0 (rad, rad^2/W, rad). The gain is about 0.45 times
+    the Newton step of this stand, whose knee power has a curvature ``2*K*k^2`` of about
+    220 W/rad^2 in alpha0 at k = 7.1 N*m/rad (the model's only use: choosing a gain).
+    tune_k: also seek k in the adjustable mechanism (off by default: on the example
+    timelines it was erratic, see docs/adapt.md); k_dither, k_gain, k_max_step: of k
+    (N*m/rad, (N*m/rad)^2/W, N*m/rad); the gain is about 0.45 times the Newton step for
+    the curvature ``2*K*var(alpha)``, about 0.09 W/(N*m/rad)^2 for the knee's swing of
+    +-0.2 rad.
     """
 
     dither: float = 0.05
     gain: float = 0.002
     max_step: float = 0.2
+    tune_k: bool = False
+    k_dither: float = 1.0
+    k_gain: float = 5.0
+    k_max_step: float = 3.0
+
+
+class ExtremumSeeker:
+    """Model-free extremum seeking: perturb, demodulate, step, once per pair of cycles.
+
+    For one cycle the setpoint is the centre plus the dither, for the next the centre
+    minus it (a square-wave perturbation). The measured knee powers P+ and P- of the two
+    cycles give the gradient ``g = (P+ - P-)/(2*dither)``, and the centre steps by
+    ``-gain*g`` (at most ``max_step``). The powers are measured over the samples at
+    which the setpoint has reached its goal (the rate-limited move is left out).
+    ``adjustable`` false: every pair perturbs alpha0; true: pairs alternate between
+    alpha0 and k. A k perturbation keeps the spring's torque at
+    the measured mean knee angle ``abar``, ``k*(abar - alpha0)``, so it tilts the torque
+    line about its centre instead of shifting it (alpha0 and k are nearly decoupled
+    then).
+    """
+
+    def __init__(self, *, config: EscConfig, k0: float, alpha0_0: float, adjustable: bool,
+                 ref_range: tuple[float, float], k_range: tuple[float, float]) -> None:  # fmt: skip
+        self.cfg, self.adjustable = config, adjustable
+        self.k, self.a0 = k0, alpha0_0  # the centre
+        self.ref_range, self.k_range = ref_range, k_range
+        self.n = 0  # cycles measured
+        self._plus = math.nan
+
+    def _clamp_a0(self, a0: float) -> float:
+        return min(max(a0, self.ref_range[0]), self.ref_range[1])
+
+    def _tilt(self, k_new: float, abar: float) -> tuple[float, float]:
+        k_new = min(max(k_new, max(self.k_range[0], 1e-6)), self.k_range[1])
+        return k_new, self._clamp_a0(abar - self.k / k_new * (abar - self.a0))
+
+    def _on_k(self) -> bool:
+        return self.adjustable and (self.n // 2) % 2 == 1
+
+    def setpoint(self, *, abar: float) -> tuple[float, float]:
+        """(k, alpha0) to hold for the next cycle."""
+        sign = 1.0 if self.n % 2 == 0 else -1.0
+        if self._on_k():
+            return self._tilt(self.k + sign * self.cfg.k_dither, abar)
+        return self.k, self._clamp_a0(self.a0 + sign * self.cfg.dither)
+
+    def cycle_end(self, *, power: float, abar: float) -> tuple[float, float]:
+        """Feed the knee power (W) and mean knee angle (rad) of the cycle just ended;
+        returns the setpoint for the next one."""
+        c = self.cfg
+        if self.n % 2 == 0:
+            self._plus = power
+        elif math.isfinite(self._plus):
+            if self._on_k():
+                g = (self._plus - power) / (2 * c.k_dither)
+                step = max(-c.k_max_step, min(c.k_max_step, c.k_gain * g))
+                self.k, self.a0 = self._tilt(self.k - step, abar)
+            else:
+                g = (self._plus - power) / (2 * c.dither)
+                step = max(-c.max_step, min(c.max_step, c.gain * g))
+                self.a0 = self._clamp_a0(self.a0 - step)
+        self.n += 1
+        return self.setpoint(abar=abar)
 
 
 @dataclass(frozen=True)
@@ -282,12 +346,14 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
         policy = pol_lib.SpringPolicy(config=_policy_config(tl), k0=k, alpha0_0=a0)
     if name == "adaptive":
         estimator = est_lib.SpringEstimator(config=est_lib.default_config(dt=dt))
-    # esc state: theta, the sign of the current dither, the power of the "+" cycle
-    theta, sign, p_plus = a0, 1.0, math.nan
-    lo, hi = tl.spring.ref_range
+    seeker = None
     if name == "esc":
-        policy.goal_alpha0 = min(max(theta + esc.dither, lo), hi)
-    cyc_sum, cyc_n, last_cyc = 0.0, 0, (0, 0)
+        sp = tl.spring
+        seeker = ExtremumSeeker(config=esc, k0=k, alpha0_0=a0,
+                                adjustable=sp.adjustable_k and esc.tune_k,
+                                ref_range=sp.ref_range, k_range=sp.k_range)  # fmt: skip
+        policy.goal_k, policy.goal_alpha0 = seeker.setpoint(abar=0.0)
+    cyc_sum, cyc_a, cyc_n, last_cyc = 0.0, 0.0, 0, (0, 0)
     row = np.empty(len(LOG_COLUMNS))
     with _capture_warnings() as warnings:
         stepper = TimelineStepper(stand, tl, k=k, ref=a0)
@@ -319,19 +385,16 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
                 else:
                     c = (int(phase_of_tick[i]), int(cyc_of_tick[i]))
                     if c != last_cyc and cyc_n:
-                        P = K * cyc_sum / cyc_n  # knee power of the cycle just ended, W
-                        if sign > 0:
-                            p_plus = P
-                        elif math.isfinite(p_plus):
-                            g = (p_plus - P) / (2 * esc.dither)
-                            theta -= max(-esc.max_step, min(esc.max_step, esc.gain * g))
-                            theta = min(max(theta, lo), hi)
-                        sign = -sign
-                        policy.goal_alpha0 = min(max(theta + sign * esc.dither, lo), hi)
-                        cyc_sum, cyc_n = 0.0, 0
+                        power = K * cyc_sum / cyc_n  # knee power of the cycle just ended, W
+                        policy.goal_k, policy.goal_alpha0 = seeker.cycle_end(
+                            power=power, abar=cyc_a / cyc_n)
+                        cyc_sum, cyc_a, cyc_n = 0.0, 0.0, 0
                     last_cyc = c
-                    cyc_sum += tau * tau
-                    cyc_n += 1
+                    if k == policy.goal_k and a0 == policy.goal_alpha0:
+                        # only samples with the setpoint reached: the move is not measured
+                        cyc_sum += tau * tau
+                        cyc_a += alpha
+                        cyc_n += 1
                     cmd = policy.step()
                 e_adj += adjust_energy(alpha=alpha, k=k, a0_from=a0, a0_to=cmd.alpha0, dt=dt)
                 k, a0 = cmd.k, cmd.alpha0

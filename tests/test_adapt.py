@@ -263,3 +263,17 @@ def test_cli_json_shape_and_files(tmp_path, capsys):
     meta = json.loads((out_dir / "metadata.json").read_text())
     assert len(meta["config_sha256"]) == 64 and meta["versions"]["mujoco"]
     assert (out_dir / "fig_adapt.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_extremum_seeker_finds_the_minimum_of_a_measured_power():
+    from adaptive_spring.adapt import EscConfig, ExtremumSeeker
+
+    best = -2.6
+    seeker = ExtremumSeeker(config=EscConfig(), k0=7.0, alpha0_0=-2.2, adjustable=False,
+                            ref_range=(-2.8, -1.6), k_range=(0.0, 50.0))  # fmt: skip
+    k, a0 = seeker.setpoint(abar=-0.7)
+    for _ in range(40):
+        k, a0 = seeker.cycle_end(power=1.0 + 110.0 * (a0 - best) ** 2, abar=-0.7)
+    assert k == 7.0
+    assert seeker.a0 == pytest.approx(best, abs=0.01)
+    assert abs(a0 - best) == pytest.approx(0.05, abs=0.01)  # still dithering
