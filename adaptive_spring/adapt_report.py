@@ -159,9 +159,10 @@ def draw(result: AdaptResult, path: Path) -> None:
     for a in axes:
         a.tick_params(labelsize=7)
         a.grid(alpha=0.3)
-    fig.legend(loc="upper center", ncols=len(POLICIES), fontsize=7, frameon=False)
     fig.suptitle(f"aspring adapt {tl.name} ({tl.spring.mechanism})", fontsize=8, y=0.995)
-    fig.subplots_adjust(left=0.09, right=0.98, top=0.93, bottom=0.07, hspace=0.35)
+    fig.legend(loc="upper center", bbox_to_anchor=(0.5, 0.975), ncols=len(POLICIES),
+               fontsize=7, frameon=False)  # fmt: skip
+    fig.subplots_adjust(left=0.09, right=0.98, top=0.92, bottom=0.09, hspace=0.35)
     atomic_write_with(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png",
                                                      pil_kwargs=PNG_OPTIONS))  # fmt: skip
 

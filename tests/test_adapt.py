@@ -277,3 +277,18 @@ def test_extremum_seeker_finds_the_minimum_of_a_measured_power():
     assert k == 7.0
     assert seeker.a0 == pytest.approx(best, abs=0.01)
     assert abs(a0 - best) == pytest.approx(0.05, abs=0.01)  # still dithering
+
+
+def test_a_cancelled_policy_stops_at_once():
+    import threading
+
+    from adaptive_spring.adapt import Plan, run_policy
+    from adaptive_spring.experiment import Interrupted
+    from adaptive_spring.policy import Target
+
+    tl = timeline({"duration": 600, **TASK})
+    t = Target(7.08, -2.45, False, -2.45, 0.0)
+    cancel = threading.Event()
+    cancel.set()
+    with pytest.raises(Interrupted):
+        run_policy("adaptive", tl, Plan(7.08, -2.45, (t,), 7.08, -2.45), cancel=cancel)
