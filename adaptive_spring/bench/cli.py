@@ -1,4 +1,4 @@
-"""``aspring bench``: sim, log, params, set, apply (see ``docs/bench-protocol.md``).
+"""``aspring bench``: sim, log, adapt, params, set, apply (see ``docs/bench-protocol.md``).
 
 ``register(app)`` adds the ``bench`` sub-app to the main typer app; errors are
 ``AspringError`` subclasses that ``adaptive_spring.cli.main`` prints as one line
@@ -82,12 +82,12 @@ def sim(
         "udpin:127.0.0.1:14550, /dev/ttyUSB0,115200")],
     speed: Annotated[float, typer.Option("--speed", help="stand time per wall time")] = 1.0,
     # -- the stand ----------------------------------------------------------------------
-    spring_k: Annotated[float, typer.Option(
+    spring_k: Annotated[float | None, typer.Option(
         "--spring-k", help="installed spring stiffness SPR_K, N*m/rad (0: spring "
-        "disengaged)")] = 0.0,
+        "disengaged) [0, or the schedule's spring.k when it is a number]")] = None,
     k_writable: Annotated[bool, typer.Option(
         "--k-writable", help="SPR_K may be set (an adjustable spring); default "
-        "read-only")] = False,
+        "read-only, or writable with a schedule's adjustable_k: true")] = False,
     spring_ref: Annotated[float | None, typer.Option(
         "--spring-ref", help="initial SPR_REF, rad")] = None,
     key_file: KeyFile = None,
@@ -97,6 +97,24 @@ def sim(
                                        min=1, max=255)] = P.STAND_SYSID,
     compid: Annotated[int, typer.Option("--compid", help="the stand's MAVLink component "
                                         "id", min=1, max=255)] = P.STAND_COMPID,
+    schedule: Annotated[Path | None, typer.Option(
+        "--schedule", help="timeline YAML (as `aspring adapt` reads): the task changes at "
+        "its phase boundaries; its ref_range and rate_max become the stand's limits")] = None,
+    noise_alpha: Annotated[float, typer.Option(
+        "--noise-alpha", help="std of Gaussian noise on the telemetry's knee angle, "
+        "rad")] = 0.0,
+    noise_tau: Annotated[float, typer.Option(
+        "--noise-tau", help="std of Gaussian noise on the telemetry's motor torque, "
+        "N*m")] = 0.0,
+    noise_seed: Annotated[int, typer.Option("--noise-seed", help="seed of the noise",
+                                            min=0)] = 0,
+    friction: Annotated[float, typer.Option(
+        "--friction", help="knee Coulomb friction, N*m")] = 0.0,
+    damping: Annotated[float, typer.Option(
+        "--damping", help="knee viscous friction, N*m*s/rad")] = 0.0,
+    hold: Annotated[bool, typer.Option(
+        "--hold", help="stand still after the warm-up until the first client is heard "
+        "(its clock then starts)")] = False,
     *,
     scenario: Scenario,  # from the schema's options (--m, --T, --A, --h0), validated
 ) -> None:
@@ -105,14 +123,34 @@ def sim(
 
     _number("--speed", speed, lo=0, lo_open=True, hi=1e3)
     _number("--seconds", seconds, lo=0, hi=1e9)
-    _number("--spring-k", spring_k)
+    if spring_k is not None:
+        _number("--spring-k", spring_k)
     if spring_ref is not None:
         _number("--spring-ref", spring_ref)
+    _number("--noise-alpha", noise_alpha, lo=0)
+    _number("--noise-tau", noise_tau, lo=0)
+    _number("--friction", friction, lo=0)
+    _number("--damping", damping, lo=0)
+    tl = None
+    if schedule is not None:
+        from adaptive_spring.timeline import load_timeline
+
+        given = [f"--{f}" for f in SIM_FIELDS
+                 if getattr(scenario, f) != getattr(Scenario(), f)]
+        if given:
+            raise BenchError(f"--schedule sets the task: drop {', '.join(given)}")
+        tl = load_timeline(schedule)
+        if spring_k is None and tl.spring.k is not None:
+            spring_k = tl.spring.k
+        k_writable = k_writable or tl.spring.adjustable_k
     key = _key(key_file)
     _sigterm_as_interrupt()
-    stand = SimStand(listen=listen, scenario=scenario, speed=speed, spring_k=spring_k,
+    stand = SimStand(listen=listen, scenario=scenario, speed=speed,
+                     spring_k=0.0 if spring_k is None else spring_k,
                      k_writable=k_writable, spring_ref=spring_ref, key=key,
-                     ids=(sysid, compid))
+                     ids=(sysid, compid), schedule=tl, noise=(noise_alpha, noise_tau),
+                     noise_seed=noise_seed, friction=friction, damping=damping,
+                     hold=hold)
     stand.run(seconds=seconds)
 
 
@@ -154,6 +192,85 @@ def log(
     if summary.fault:
         raise P.StandFault(f"the stand {summary.stand} reports a fault: {summary.fault} "
                            f"({summary.rows} rows logged to {out})")
+    if summary.write_error:
+        raise BenchError(summary.write_error)
+    if summary.interrupted:
+        raise typer.Exit(130)
+    if summary.rows == 0:
+        raise BenchError(f"no telemetry received from {connect} within {wait:g} s")
+
+
+@bench_app.command()
+def adapt(
+    connect: Connect,
+    seconds: Annotated[float, typer.Option(
+        "--seconds", help="wall seconds to run, from the first telemetry frame (0: until "
+        "Ctrl-C)")] = 0.0,
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="CSV to write (bench log's columns plus the setpoints); the .tlog "
+        "goes beside it")] = None,
+    key_file: KeyFile = None,
+    wait: Wait = 10.0,
+    target: Target = None,
+    mechanism: Annotated[str, typer.Option(
+        "--mechanism", help="auto (SPR_K writable: adjustable, else fixed_k), fixed_k or "
+        "adjustable")] = "auto",
+    ref_min: Annotated[float | None, typer.Option(
+        "--ref-min", help="lowest SPR_REF to command, rad [the stand's SPR_REF_MIN]")] = None,
+    ref_max: Annotated[float | None, typer.Option(
+        "--ref-max", help="highest SPR_REF to command, rad [the stand's SPR_REF_MAX]")] = None,
+    rate_max: Annotated[float | None, typer.Option(
+        "--rate-max", help="fastest SPR_REF move, rad/s [the stand's SPR_RATE_MAX]")] = None,
+    k_min: Annotated[float, typer.Option("--k-min", help="lowest SPR_K, N*m/rad "
+                                         "(adjustable)")] = P.PARAM_BY_NAME["SPR_K"].lo,
+    k_max: Annotated[float, typer.Option("--k-max", help="highest SPR_K, N*m/rad "
+                                         "(adjustable)")] = P.PARAM_BY_NAME["SPR_K"].hi,
+    k_rate_max: Annotated[float, typer.Option(
+        "--k-rate-max", help="fastest SPR_K change, N*m/rad per s (adjustable)")] = 5.0,
+    send_period: Annotated[float, typer.Option(
+        "--send-period", help="stand seconds between setpoints sent while the spring "
+        "moves")] = 0.1,
+    as_json: AsJson = False,
+) -> None:
+    """Retune the spring online: estimator and policy on the host, setpoints to the stand."""
+    from adaptive_spring.bench.adapt import ADAPT_COLUMNS, AdaptLoop, stand_limits
+    from adaptive_spring.bench.record import TelemetryLog, open_outputs
+
+    _number("--seconds", seconds, lo=0, hi=1e9)
+    for name, v in (("--ref-min", ref_min), ("--ref-max", ref_max)):
+        if v is not None:
+            _number(name, v)
+    if rate_max is not None:
+        _number("--rate-max", rate_max, lo=0, lo_open=True)
+    _number("--k-min", k_min, lo=0)
+    _number("--k-max", k_max, lo=0)
+    _number("--k-rate-max", k_rate_max, lo=0, lo_open=True)
+    _number("--send-period", send_period, lo=0, hi=60)
+    host = _host(connect, key_file, target, wait, quiet=False)
+    csv = log = None
+    try:
+        if out is not None:
+            csv, tlog = open_outputs(out)  # before connecting: a bad --out loses no session
+            host.link.attach_tlog(tlog)
+        _sigterm_as_interrupt()
+        host.connect(timeout=wait)
+        host.read_params()
+        limits = stand_limits(host, mechanism=mechanism, ref_range=(ref_min, ref_max),
+                              rate_max=rate_max, k_range=(k_min, k_max),
+                              k_rate_max=k_rate_max)  # fmt: skip
+        if csv is not None:
+            log = TelemetryLog(csv, path=out, period_s=limits.dt, extra_columns=ADAPT_COLUMNS)
+        loop = AdaptLoop(host, limits, log=log, send_period=send_period)
+        summary = loop.run(seconds=seconds, wait=wait)
+    finally:
+        if log is not None:
+            log.close()
+        host.close()
+        if csv is not None:
+            csv.close()
+    typer.echo(json.dumps(summary.to_dict(), indent=2) if as_json else summary.text())
+    if summary.fault:
+        raise P.StandFault(f"the stand {summary.stand} reports a fault: {summary.fault}")
     if summary.write_error:
         raise BenchError(summary.write_error)
     if summary.interrupted:

@@ -12,7 +12,8 @@
   increasing by the wall time that passed, ``time_usec`` staying raw. Loss is
   reported from gaps in ``time_usec`` (a step > 1.5 telemetry periods). A write
   that fails (disk full) stops the log and is kept in ``error``; the rows already
-  written stay.
+  written stay. ``extra_columns`` are appended after ``LOG_COLUMNS`` (``bench adapt``
+  logs its setpoints there), their values given to ``add``.
 """
 
 from __future__ import annotations
@@ -133,7 +134,8 @@ class LogSummary:
 class TelemetryLog:
     """CSV writer of telemetry frames, flushed per row; tracks gaps and segments."""
 
-    def __init__(self, f: IO[str], *, path: Path, period_s: float) -> None:
+    def __init__(self, f: IO[str], *, path: Path, period_s: float,
+                 extra_columns: tuple[str, ...] = ()) -> None:
         self.f, self.path = f, path
         self.period_us = period_s * 1e6
         self.rows = 0
@@ -146,7 +148,7 @@ class TelemetryLog:
         self._last_usec: int | None = None
         self._last_t = 0.0
         self._last_wall = 0.0
-        self._write(",".join(LOG_COLUMNS) + "\n")
+        self._write(",".join(LOG_COLUMNS + extra_columns) + "\n")
 
     def _write(self, text: str) -> bool:
         if self.error:
@@ -170,7 +172,7 @@ class TelemetryLog:
         except OSError:
             pass
 
-    def add(self, m) -> None:
+    def add(self, m, extra: tuple[float, ...] = ()) -> None:
         if m.array_id != P.SCHEMA_VERSION:
             if self.schema_mismatch == 0:
                 say(f"telemetry schema {m.array_id} is not {P.SCHEMA_VERSION}: frames skipped")
@@ -194,7 +196,8 @@ class TelemetryLog:
         d = m.data
         vals = [d[P.TEL_INDEX[n]] for n in _TEL_COLUMNS]
         if self._write(f"{t:.6f}," + ",".join(f"{v:.9g}" for v in vals)
-                       + f",{usec},{m.get_seq()},{self.segment}\n"):
+                       + f",{usec},{m.get_seq()},{self.segment}"
+                       + "".join(f",{v:.9g}" for v in extra) + "\n"):
             self.rows += 1
 
     def close(self) -> None:

@@ -37,6 +37,22 @@ Semantics:
   STATUSTEXT (severity CRITICAL, e.g. ``twin diverged, t=-5.5s: h off its reference
   by -0.11 m``) after every heartbeat, logs the full reason on stderr (``sim:
   FAULT: ...``), and keeps answering parameter requests.
+- Schedule (``schedule``, ``bench sim --schedule TIMELINE.yaml``): the task follows a
+  timeline (``adaptive_spring.timeline``) exactly as ``aspring adapt`` runs it: the
+  warm-up runs the first phase, the reference is the timeline's phase-continuous one
+  (``adapt.TimelineStepper``), and the mass changes at the first tick at or after each
+  phase start (``adapt.set_mass_keep_state``), the stand's clock being the timeline's
+  time. After the last phase its task goes on. The timeline's ``ref_range`` and
+  ``rate_max`` become SPR_REF_MIN/MAX and SPR_RATE_MAX; a phase start is logged
+  (``sim: phase i at t=...``). With ``hold`` (``--hold``) the stand, once warmed up,
+  stands still (no physics steps, no telemetry; heartbeats and parameters go on) until
+  the first client's heartbeat arrives, so a host sees the timeline from its start.
+- Non-ideal stand: ``noise`` adds zero-mean Gaussian noise of the given std to the
+  telemetry's knee angle (rad; alpha_dot is left clean) and motor torque (N*m),
+  drawn from ``numpy.random.default_rng(noise_seed)``, one draw per frame sent; the
+  twin itself is not disturbed. ``friction`` is knee Coulomb friction, N*m (MuJoCo's
+  ``dof_frictionloss``), ``damping`` viscous knee friction, N*m*s/rad
+  (``dof_damping``): the motor has to overcome them, so they show in tau_motor.
 - The stand logs one line per event on stderr (``sim: ...``), e.g. every PARAM_SET
   received and its outcome, so a test can tell what reached the stand.
 """
@@ -59,6 +75,7 @@ from adaptive_spring.errors import ConfigError
 
 if TYPE_CHECKING:
     from adaptive_spring.experiment import Scenario
+    from adaptive_spring.timeline import Timeline
 
 FAULT_TRACKING_M = 0.1  # |h - h_ref| beyond this is a fault (2x the largest amplitude)
 
@@ -90,18 +107,31 @@ class SimStand:
         spring_ref: float | None = None,
         key: bytes | None = None,
         ids: tuple[int, int] = (P.STAND_SYSID, P.STAND_COMPID),
+        schedule: Timeline | None = None,
+        noise: tuple[float, float] = (0.0, 0.0),
+        noise_seed: int = 0,
+        friction: float = 0.0,
+        damping: float = 0.0,
+        hold: bool = False,
     ) -> None:
         from adaptive_spring.experiment import COLUMN_INDEX, Stepper
         from adaptive_spring.model import Stand
 
         if not (speed > 0 and math.isfinite(speed)):
             raise ConfigError(f"--speed must be a finite number > 0, got {speed}")
+        for name, v in (("--noise-alpha", noise[0]), ("--noise-tau", noise[1]),
+                        ("--friction", friction), ("--damping", damping)):
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be a finite number >= 0, got {v}")
         self.specs = {p.name: p for p in P.PARAMS}
         self.read_only = {p.name for p in P.PARAMS if p.read_only}
         if k_writable:
             self.read_only.discard("SPR_K")
         self.params = {p.name: P.f32(p.default) for p in P.PARAMS}
         self.params["SPR_K"] = P.f32(spring_k)
+        if schedule is not None:
+            scenario = schedule.first
+            self._schedule_limits(schedule)
         if spring_ref is not None:
             self.params["SPR_REF"] = P.f32(spring_ref)
         k_spec = P.PARAM_BY_NAME["SPR_K"]
@@ -118,7 +148,22 @@ class SimStand:
         self.col = {c: COLUMN_INDEX[c] for c in ("t", "h", "h_ref", "alpha", "alpha_dot",
                                                  "tau_motor")}
         self.fault = self._fault_text = ""  # full reason (stderr), short (STATUSTEXT)
-        self.stepper = Stepper(Stand(), scenario, k=self.params["SPR_K"], ref=self.ref)
+        self.schedule = schedule
+        self.noise = noise
+        self.rng = np.random.default_rng(noise_seed)
+        stand = Stand()
+        stand.model.dof_frictionloss[stand.knee_dof] = friction
+        stand.model.dof_damping[stand.knee_dof] = damping
+        self._starts: dict[int, int] = {}
+        if schedule is None:
+            self.stepper = Stepper(stand, scenario, k=self.params["SPR_K"], ref=self.ref)
+        else:
+            from adaptive_spring.adapt import TimelineStepper
+
+            self.stepper = TimelineStepper(stand, schedule, k=self.params["SPR_K"],
+                                           ref=self.ref)
+            self._starts = {round(p.start * scenario.control_rate): p.index
+                            for p in schedule.phases[1:]}
         for _ in range(self.stepper.n_warm):  # sampled, so a divergence shows at once
             if self._check(self.stepper.tick()):
                 break
@@ -127,8 +172,22 @@ class SimStand:
         self.stats = SimStats()
         self._tel_acc = 1.0  # send the first tick
         self._stop = False
+        self._hold = hold
         if self.fault:
             self._report_fault()
+
+    def _schedule_limits(self, tl: Timeline) -> None:
+        """The timeline's ref_range and rate_max as the stand's limits."""
+        lo, hi = tl.spring.ref_range
+        rate = P.PARAM_BY_NAME["SPR_RATE_MAX"]
+        if not P.in_range(tl.spring.rate_max, rate.lo, rate.hi):
+            raise ConfigError(f"{tl.source}: spring.rate_max {tl.spring.rate_max:g} rad/s is "
+                              f"outside the stand's SPR_RATE_MAX range [{rate.lo:g}, "
+                              f"{rate.hi:g}]")
+        self.params["SPR_REF_MIN"], self.params["SPR_REF_MAX"] = P.f32(lo), P.f32(hi)
+        self.params["SPR_RATE_MAX"] = P.f32(tl.spring.rate_max)
+        if not P.in_range(self.params["SPR_REF"], lo, hi):  # the default start: the middle
+            self.params["SPR_REF"] = P.f32((lo + hi) / 2)
 
     @property
     def url(self) -> str:
@@ -176,6 +235,13 @@ class SimStand:
         self.ref = target if abs(target - self.ref) <= step else self.ref + math.copysign(
             step, target - self.ref)
         self.stepper.stand.set_spring(k=self.params["SPR_K"], ref=self.ref)
+        if self.stats.ticks in self._starts:
+            from adaptive_spring.adapt import set_mass_keep_state
+
+            p = self.schedule.phases[self._starts[self.stats.ticks]]
+            set_mass_keep_state(self.stepper.stand, p.scenario.m)
+            say(f"phase {p.index} at t={self.stepper.time:.2f}s: m={p.scenario.m:g} kg, "
+                f"T={p.scenario.T:g} s, A={p.scenario.A:g} m, h0={p.scenario.h0:g} m")
         row = self.stepper.tick()
         self.stats.ticks += 1
         if self._check(row):
@@ -185,8 +251,12 @@ class SimStand:
         if self._tel_acc >= 1.0 - 1e-9:
             self._tel_acc -= 1.0
             c = self.col
-            vals = {"alpha": row[c["alpha"]], "alpha_dot": row[c["alpha_dot"]],
-                    "tau_motor": row[c["tau_motor"]], "servo": P.SERVO_RATIO * self.ref,
+            alpha, tau = row[c["alpha"]], row[c["tau_motor"]]
+            if self.noise[0] or self.noise[1]:
+                na, nt = self.rng.standard_normal(2)
+                alpha, tau = alpha + self.noise[0] * na, tau + self.noise[1] * nt
+            vals = {"alpha": alpha, "alpha_dot": row[c["alpha_dot"]],
+                    "tau_motor": tau, "servo": P.SERVO_RATIO * self.ref,
                     "spring_ref": self.ref, "h": row[c["h"]]}
             self.link.send(P.telemetry_message(
                 time_usec=max(0, round(row[c["t"]] * 1e6)), values=vals))
@@ -205,15 +275,20 @@ class SimStand:
                 now = time.monotonic()
                 if seconds and now - start >= seconds:
                     break
+                if self._hold and self.link.up:
+                    self._hold = False
+                    say("client heard: the clock starts")
+                if self._hold:
+                    t0 = now - n * period
                 due = t0 + n * period
-                if now >= due and not self.fault:
+                if now >= due and not self.fault and not self._hold:
                     if now - due > 0.25:  # suspended or starved: skip, don't race
                         self.stats.overruns += 1
                         t0 = now - n * period
                     self._tick()
                     n += 1
                     continue
-                wait = due - now if not self.fault else 0.05
+                wait = due - now if not (self.fault or self._hold) else 0.05
                 if seconds:
                     wait = min(wait, max(0.0, start + seconds - now))
                 for r in self.link.poll(wait):
