@@ -21,6 +21,7 @@ import typer
 
 from adaptive_spring.bench import protocol as P
 from adaptive_spring.bench.protocol import BenchError
+from adaptive_spring.errors import clip
 from adaptive_spring.scenario import Scenario, scenario_options
 
 SIM_FIELDS = ("m", "T", "A", "h0")  # the task; the stand keeps the default numerics
@@ -233,9 +234,12 @@ def adapt(
     as_json: AsJson = False,
 ) -> None:
     """Retune the spring online: estimator and policy on the host, setpoints to the stand."""
-    from adaptive_spring.bench.adapt import ADAPT_COLUMNS, AdaptLoop, stand_limits
+    from adaptive_spring.bench.adapt import ADAPT_COLUMNS, MECHANISMS, AdaptLoop, stand_limits
     from adaptive_spring.bench.record import TelemetryLog, open_outputs
 
+    if mechanism not in MECHANISMS:
+        raise BenchError(f"--mechanism must be one of {', '.join(MECHANISMS)}, got "
+                         f"{clip(mechanism)!r}")
     _number("--seconds", seconds, lo=0, hi=1e9)
     for name, v in (("--ref-min", ref_min), ("--ref-max", ref_max)):
         if v is not None:
@@ -244,6 +248,8 @@ def adapt(
         _number("--rate-max", rate_max, lo=0, lo_open=True)
     _number("--k-min", k_min, lo=0)
     _number("--k-max", k_max, lo=0)
+    if not k_min < k_max:
+        raise BenchError(f"--k-min {k_min:g} must be below --k-max {k_max:g}")
     _number("--k-rate-max", k_rate_max, lo=0, lo_open=True)
     _number("--send-period", send_period, lo=0, hi=60)
     host = _host(connect, key_file, target, wait, quiet=False)
