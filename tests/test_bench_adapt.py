@@ -156,6 +156,21 @@ def test_adjustable_mechanism_on_a_noisy_stand_with_friction(procs, in_process, 
     assert log["k"][end].mean() > res.plan.k0 + 1 or log["spring_ref"][end].mean() < -2.6
 
 
+def test_seconds_stops_cleanly_and_leaves_the_spring(procs):
+    """--seconds ends the loop with exit 0; the stand keeps the last setpoint."""
+    sim, url = procs.sim("tcpin:127.0.0.1:0", "--speed", "10", "--m", "6.0", "--spring-k",
+                         "7.08", "--spring-ref", "-2.45", seconds=300)  # fmt: skip
+    host = procs.run(bench_cmd("adapt", "--connect", to_host(url), "--seconds", "1.5",
+                               "--json"), timeout=60)  # fmt: skip
+    assert host.p.returncode == 0, host.text()
+    s = json.loads(host.stdout())
+    assert s["rows"] > 100 and not s["interrupted"] and s["mechanism"] == "fixed_k"
+    params = procs.run(bench_cmd("params", "--connect", to_host(url), "--json"), timeout=60)
+    assert json.loads(params.stdout())["SPR_REF"] == pytest.approx(s["alpha0_end"], abs=1e-6)
+    sets = [v for name, v in accepted_sets(sim) if name == "SPR_REF"]
+    assert not sets or sets[-1] == pytest.approx(s["alpha0_end"], abs=1e-6)
+
+
 # -- bad input: one line, exit 2 -------------------------------------------------------------
 NOBODY = "tcp:127.0.0.1:9"
 SIM = ["sim", "--listen", "tcpin:127.0.0.1:0", "--seconds", "1"]
