@@ -10,7 +10,12 @@ timeline). Each policy runs on its own compiled ``Stand``, in its own thread:
   first phase's constrained optimum for ``k0`` (the closed form itself when it lies in
   ``ref_range``);
 - ``adaptive``: ``estimator.SpringEstimator`` and ``policy.SpringPolicy`` per control
-  sample, starting at the start spring;
+  sample, starting at the start spring. With the timeline's ``spring.map``
+  (:mod:`adaptive_spring.springmap`), a ``FeedForward`` sets the goal to the map's
+  optimum at each phase start that changes T, A or h0 (the mass is not announced) and
+  at each load change it detects from the estimates, and restarts the estimator;
+  the same policy without the map runs beside it (``AdaptResult.without_map``) so the
+  tables can say how many cycles the map saves;
 - ``esc``: model-free extremum seeking on the measured knee power per cycle, starting
   at the start spring (:class:`ExtremumSeeker`, :class:`EscConfig`);
 - ``oracle``: at each phase start the phase's constrained optimum, set at once (not rate
@@ -68,12 +73,16 @@ from adaptive_spring.experiment import (
 from adaptive_spring.fit import fit_spring
 from adaptive_spring.model import Stand
 from adaptive_spring.policy import Target, adjust_energy, constrained_optimum
+from adaptive_spring.springmap import FeedForward
 from adaptive_spring.timeline import Timeline
 from adaptive_spring.trajectory import leg_ik, position_control
 
 POLICIES = ("none", "fixed", "adaptive", "esc", "oracle")
 ORACLE_LOG_S = 10.0  # logged seconds of each phase's no-spring run
 CONVERGE_TOL = 0.01  # of E_total(none), per cycle
+# Added to the adaptive policy's per-phase summary when the timeline has a map.
+MAP_KEYS = ("cycles_to_converge_without_map", "cycles_saved_by_map", "P_settled_without_map",
+            "m_estimate", "map_clamped")  # fmt: skip
 _ALPHA, _TAU = COLUMN_INDEX["alpha"], COLUMN_INDEX["tau_motor"]
 
 
@@ -186,6 +195,7 @@ class PolicyRun:
     range_limited: np.ndarray
     alpha0_needed: np.ndarray
     wall_s: float = 0.0
+    feed_forward: list[dict] | None = None
 
 
 @dataclass
@@ -199,6 +209,7 @@ class AdaptResult:
     cycles: list[dict] = field(default_factory=list)
     phases: list[dict] = field(default_factory=list)
     wall_s: float = 0.0
+    without_map: PolicyRun | None = None
 
     def to_json(self) -> dict:
         """``{"phases": [{"index", "scenario", "policies": {name: {...}}}]}``; NaN -> null."""
@@ -206,7 +217,8 @@ class AdaptResult:
                 "alpha0_end")  # fmt: skip
         out = []
         for ph in self.phases:
-            pols = {n: {k: _json(v[k]) for k in keys} for n, v in ph["policies"].items()}
+            pols = {n: {k: _json(v[k]) for k in (*keys, *MAP_KEYS) if k in v}
+                    for n, v in ph["policies"].items()}  # fmt: skip
             out.append({"index": ph["index"], "scenario": ph["scenario"], "policies": pols})
         return {"phases": out}
 
@@ -318,9 +330,10 @@ def _policy_config(tl: Timeline) -> pol_lib.PolicyConfig:
 
 
 def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = None,
-               stand: Stand | None = None,
-               cancel: threading.Event | None = None) -> PolicyRun:  # fmt: skip
-    """Simulate one policy over the timeline (see the module docstring). Raises
+               stand: Stand | None = None, cancel: threading.Event | None = None,
+               use_map: bool = True) -> PolicyRun:  # fmt: skip
+    """Simulate one policy over the timeline (see the module docstring); ``use_map``
+    false: the adaptive policy without the timeline's map. Raises
     Interrupted within 256 ticks of ``experiment.STOP`` or ``cancel`` being set,
     SimulationError when the simulation diverges."""
     if name not in POLICIES:
@@ -344,8 +357,15 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
     policy = estimator = None
     if name in ("adaptive", "esc"):
         policy = pol_lib.SpringPolicy(config=_policy_config(tl), k0=k, alpha0_0=a0)
+    ff = None
     if name == "adaptive":
-        estimator = est_lib.SpringEstimator(config=est_lib.default_config(dt=dt))
+        est_cfg = est_lib.default_config(dt=dt)
+        estimator = est_lib.SpringEstimator(config=est_cfg)
+        if use_map and tl.spring_map is not None:
+            sp, s0 = tl.spring, tl.first
+            ff = FeedForward(spring_map=tl.spring_map, mechanism=sp.mechanism,
+                             ref_range=sp.ref_range, k_range=sp.k_range, m=s0.m,
+                             task=(s0.T, s0.A, s0.h0))  # fmt: skip
     seeker = None
     if name == "esc":
         sp = tl.spring
@@ -371,6 +391,11 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
                                           a0_from=a0, a0_to=t.alpha0, dt=dt)  # fmt: skip
                     k, a0 = t.k, t.alpha0
                     stand.set_spring(k=k, ref=a0)
+                elif ff is not None and (p.scenario.T, p.scenario.A, p.scenario.h0) != ff.task:
+                    s = p.scenario  # a commanded change (the mass is not announced)
+                    g = ff.phase_start(T=s.T, A=s.A, h0=s.h0, k_installed=k, sample=i)
+                    policy.set_goal(k=g.k, alpha0=g.alpha0)
+                    estimator = est_lib.SpringEstimator(config=est_cfg)
             stepper.tick(row)
             alpha, tau = float(row[_ALPHA]), float(row[_TAU])
             if warnings.count or not (math.isfinite(alpha) and math.isfinite(tau)):
@@ -381,6 +406,12 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
                 if name == "adaptive":
                     e = estimator.update(alpha=alpha, tau_motor=tau, k_installed=k,
                                          alpha0_installed=a0)  # fmt: skip
+                    if e is not None and ff is not None:
+                        g = ff.observe(estimate=e, k_installed=k, sample=i)
+                        if g is not None:  # a load change: the map, then a fresh window
+                            policy.set_goal(k=g.k, alpha0=g.alpha0)
+                            estimator = est_lib.SpringEstimator(config=est_cfg)
+                            e = None
                     cmd = policy.step(estimate=e)
                 else:
                     c = (int(phase_of_tick[i]), int(cyc_of_tick[i]))
@@ -405,7 +436,8 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
                 limited[i], log["alpha0_needed"][i] = t.range_limited, t.alpha0_needed
             log["e_adjust"][i] = e_adj
     return PolicyRun(name, log["alpha"], log["tau"], log["k"], log["alpha0"], log["e_adjust"],
-                     limited, log["alpha0_needed"], time.perf_counter() - wall)  # fmt: skip
+                     limited, log["alpha0_needed"], time.perf_counter() - wall,
+                     ff.log if ff is not None else None)  # fmt: skip
 
 
 # -- the whole command ----------------------------------------------------------------------
@@ -415,19 +447,24 @@ def run_timeline(tl: Timeline, *, esc: EscConfig | None = None, nthread: int = 5
     wall = time.perf_counter()
     plan = make_plan(tl, nthread=nthread)
     cancel = threading.Event()
+    jobs = [(p, True) for p in policies]
+    if tl.spring_map is not None and "adaptive" in policies:
+        jobs.append(("adaptive", False))
     if nthread > 1:
-        pool = ThreadPoolExecutor(max_workers=min(nthread, len(policies)))
+        pool = ThreadPoolExecutor(max_workers=min(nthread, len(jobs)))
         try:
-            runs = list(pool.map(lambda p: run_policy(p, tl, plan, esc=esc, cancel=cancel),
-                                 policies))  # fmt: skip
+            runs = list(pool.map(lambda j: run_policy(j[0], tl, plan, esc=esc, cancel=cancel,
+                                                      use_map=j[1]), jobs))  # fmt: skip
         except BaseException:
             cancel.set()  # the other policies stop at their next check
             pool.shutdown(wait=True, cancel_futures=True)
             raise
         pool.shutdown()
     else:
-        runs = [run_policy(p, tl, plan, esc=esc) for p in policies]
-    result = AdaptResult(tl, plan, {r.name: r for r in runs})
+        runs = [run_policy(p, tl, plan, esc=esc, use_map=u) for p, u in jobs]
+    result = AdaptResult(tl, plan, {r.name: r for r in runs[:len(policies)]})
+    if len(runs) > len(policies):
+        result.without_map = runs[-1]
     summarise(result)
     result.wall_s = time.perf_counter() - wall
     return result
@@ -471,20 +508,24 @@ def converge_cycle(mine: list[float], oracle: list[float], none: list[float]) ->
 
 
 def summarise(result: AdaptResult) -> None:
-    """Fill ``result.cycles`` and ``result.phases`` from the runs."""
+    """Fill ``result.cycles`` and ``result.phases`` from the runs (with a map, the
+    adaptive policy's entries also get ``MAP_KEYS``: the run without the map beside it,
+    the cycles the map saves, the load estimate at the phase end and the axes its goals
+    were clamped on)."""
     tl = result.timeline
     rows = {n: cycle_rows(tl, r) for n, r in result.runs.items()}
     result.cycles = [r for n in result.runs for r in rows[n]]
+    nomap = cycle_rows(tl, result.without_map) if result.without_map is not None else None
     phase_idx, _, whole = tl.cycles()
     result.phases = []
     for p in tl.phases:
         per: dict[str, list[dict]] = {n: [r for r in rows[n] if r["phase"] == p.index]
                                       for n in rows}  # fmt: skip
         target = result.plan.targets[p.index]
-        pols = {}
-        for n, cs in per.items():
-            run = result.runs[n]
-            end = int(np.flatnonzero(phase_idx == p.index)[-1])
+        end = int(np.flatnonzero(phase_idx == p.index)[-1])
+
+        def one(cs: list[dict], run: PolicyRun, per: dict = per, end: int = end,
+                target: Target = target) -> dict:
             half = cs[len(cs) // 2:]
             dur = sum(c["t_end"] - c["t_start"] for c in half)
             conv = None
@@ -492,7 +533,7 @@ def summarise(result: AdaptResult) -> None:
                 conv = converge_cycle([c["E_total"] for c in cs],
                                       [c["E_total"] for c in per["oracle"]],
                                       [c["E_total"] for c in per["none"]])  # fmt: skip
-            pols[n] = {
+            return {
                 "E_knee": sum(c["E_knee"] for c in cs),
                 "E_adjust": sum(c["E_adjust"] for c in cs),
                 "E_total": sum(c["E_total"] for c in cs),
@@ -503,6 +544,22 @@ def summarise(result: AdaptResult) -> None:
                 "range_limited": bool(target.range_limited),
                 "alpha0_needed": float(target.alpha0_needed),
             }  # fmt: skip
+
+        pols = {n: one(cs, result.runs[n]) for n, cs in per.items()}
+        if nomap is not None and "adaptive" in pols:
+            wo = one([r for r in nomap if r["phase"] == p.index], result.without_map)
+            mine = pols["adaptive"]
+            a, b = mine["cycles_to_converge"], wo["cycles_to_converge"]
+            goals = [g for g in (result.runs["adaptive"].feed_forward or [])
+                     if g["sample"] <= end]  # fmt: skip
+            in_phase = [g for g in goals if g["sample"] >= round(p.start / tl.dt)]
+            mine.update({
+                "cycles_to_converge_without_map": b,
+                "cycles_saved_by_map": b - a if a is not None and b is not None else None,
+                "P_settled_without_map": wo["P_settled"],
+                "m_estimate": goals[-1]["m"] if goals else tl.first.m,
+                "map_clamped": ",".join(sorted({c for g in in_phase for c in g["clamped"]})),
+            })  # fmt: skip
         result.phases.append({"index": p.index, "start": p.start, "n_cycles": whole[p.index],
                               "scenario": p.scenario.to_dict(), "policies": pols,
                               "oracle": {"k": target.k, "alpha0": target.alpha0}})  # fmt: skip

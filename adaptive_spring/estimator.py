@@ -179,7 +179,9 @@ class Estimate:
     behind it (for the policy's constrained optimum); ref: the angle reference of
     ``stats``' x, rad. period_s, ptp: length (s) and largest swing (rad) of the last
     two accepted half cycles; steps: stick-slip steps in them; outliers: samples of
-    them left out; cycle_k, cycle_alpha0: the fit of those two half cycles alone.
+    them left out; cycle_k, cycle_alpha0: the fit of those two half cycles alone;
+    cycle_stats: their sufficient statistics (same ``ref``; the centroid gives the
+    cycle's mean angle and static torque, for ``springmap``'s load estimate).
     """
 
     cycle: int
@@ -194,6 +196,7 @@ class Estimate:
     outliers: int
     cycle_k: float
     cycle_alpha0: float
+    cycle_stats: Stats = Stats()
 
 
 def spring_of(stats: Stats, *, ref: float) -> tuple[float, float]:
@@ -406,7 +409,8 @@ class SpringEstimator:
         segs = list(self._recent)
         x = np.concatenate([s.x[s.used] for s in segs])
         y = np.concatenate([s.y[s.used] for s in segs])
-        ck, ca0 = spring_of(Stats.of(x, y), ref=self.ref)
+        cycle_stats = Stats.of(x, y)
+        ck, ca0 = spring_of(cycle_stats, ref=self.ref)
         # Robust scales for the next cycle's guards: residual MAD and median step.
         if math.isfinite(a0) and y.size:
             r = y - (-k * x + k * (a0 - self.ref))
@@ -418,7 +422,7 @@ class SpringEstimator:
             ref=self.ref, period_s=(segs[-1].end - segs[0].start) * cfg.dt,
             ptp=max(s.swing for s in segs), steps=sum(s.steps for s in segs),
             outliers=sum(int(s.used.size - s.used.sum()) for s in segs),
-            cycle_k=ck, cycle_alpha0=ca0,
+            cycle_k=ck, cycle_alpha0=ca0, cycle_stats=cycle_stats,
         )  # fmt: skip
         self.estimates.append(self.estimate)
         return self.estimate

@@ -210,6 +210,16 @@ class SpringPolicy:
             if abs(t.k - self.goal_k) > cfg.deadband_k * max(self.goal_k, 1e-9):
                 self.goal_k = t.k
 
+    def set_goal(self, *, k: float, alpha0: float) -> None:
+        """Head for ``(k, alpha0)`` (a feed-forward, e.g. ``springmap.FeedForward``),
+        clamped into the limits (k only for the adjustable mechanism); an unconfirmed
+        target is dropped. The setpoint still moves at the rate limits."""
+        cfg = self.cfg
+        self.goal_alpha0 = _clamp(alpha0, *cfg.ref_range)
+        if cfg.mechanism == "adjustable":
+            self.goal_k = _clamp(k, *cfg.k_range)
+        self._unconfirmed = None
+
     def step(self, *, estimate: Estimate | None = None) -> Command:
         """One control sample; ``estimate``: a new estimate published at this sample."""
         cfg = self.cfg

@@ -17,6 +17,9 @@ spring you would buy for the nominal task) or a stiffness > 0, N*m/rad;
 ``fixed_k`` or ``adjustable``); ``ref_range`` [min, max], rad, the SPR_REF range of
 alpha0; ``rate_max`` > 0, rad/s; optional ``k_range`` [min, max] (N*m/rad, min >= 0) and
 ``k_rate_max`` (N*m/rad per s) for the adjustable mechanism. Defaults are the policy's.
+Optional ``map``: a sweep's ``table.csv`` over m, T, A, h0 (a path, relative to the
+timeline file's folder), the feed-forward of the ``adaptive`` policy
+(:mod:`adaptive_spring.springmap`); read and checked when the timeline is.
 
 ``phases``: a non-empty list. Each phase is a subset of the scenario fields
 (``scenario.FIELDS``) and inherits every field it does not name from the phase before
@@ -67,7 +70,7 @@ from adaptive_spring.scenario import (
 NUMERIC_FIELDS = ("warmup_min", "timestep", "integrator", "control_rate", "K")
 DEFAULT_BLEND = 0.5  # s
 TOP_KEYS = ("name", "spring", "phases", "blend")
-SPRING_KEYS = ("k", "adjustable_k", "ref_range", "rate_max", "k_range", "k_rate_max")
+SPRING_KEYS = ("k", "adjustable_k", "ref_range", "rate_max", "k_range", "k_rate_max", "map")
 
 
 @dataclass(frozen=True)
@@ -77,6 +80,7 @@ class SpringSpec:
     k: stiffness at the start, N*m/rad, or None for ``fit``. adjustable_k: the
     ``adjustable`` mechanism (else ``fixed_k``). ref_range: (min, max) of alpha0, rad.
     rate_max: rad/s. k_range: (min, max), N*m/rad. k_rate_max: N*m/rad per s.
+    map: the feed-forward map's path as given, or None.
     """
 
     k: float | None
@@ -85,6 +89,7 @@ class SpringSpec:
     rate_max: float
     k_range: tuple[float, float]
     k_rate_max: float
+    map: str | None = None
 
     @property
     def mechanism(self) -> str:
@@ -94,7 +99,8 @@ class SpringSpec:
         return {"k": "fit" if self.k is None else self.k, "adjustable_k": self.adjustable_k,
                 "mechanism": self.mechanism, "ref_range": list(self.ref_range),
                 "rate_max": self.rate_max, "k_range": list(self.k_range),
-                "k_rate_max": self.k_rate_max}  # fmt: skip
+                "k_rate_max": self.k_rate_max,
+                **({"map": self.map} if self.map is not None else {})}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -121,7 +127,8 @@ def _smooth(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 class Timeline:
     """A validated timeline (see the module docstring).
 
-    name, spring, phases, blend (s); raw: the config as read; source: its file.
+    name, spring, phases, blend (s); raw: the config as read; source: its file;
+    spring_map: the ``spring.map`` loaded (``springmap.SpringMap``), or None.
     """
 
     name: str
@@ -130,6 +137,7 @@ class Timeline:
     blend: float
     raw: dict
     source: str
+    spring_map: object = None
 
     @property
     def hash(self) -> str:
@@ -302,11 +310,17 @@ def _spring(d: object, *, source: str) -> SpringSpec:
     if adj and k is not None and not (k_range[0] <= k <= k_range[1]):
         raise _err(source, "spring.k", f"{k:g} lies outside k_range [{k_range[0]:g}, "
                    f"{k_range[1]:g}]")  # fmt: skip
-    return SpringSpec(k, adj, ref_range, rate, k_range, k_rate)
+    smap = d.get("map")
+    if smap is not None and not (isinstance(smap, str) and smap.strip()):
+        raise _err(source, "spring.map", f"must be a path to a sweep's table.csv, got {clip(smap)}")
+    return SpringSpec(k, adj, ref_range, rate, k_range, k_rate, smap)
 
 
-def parse_timeline(data: object, *, source: str = "<timeline>") -> Timeline:
-    """Validate a timeline mapping (already parsed from YAML); one-line ConfigError."""
+def parse_timeline(data: object, *, source: str = "<timeline>",
+                   base_dir: Path | None = None) -> Timeline:  # fmt: skip
+    """Validate a timeline mapping (already parsed from YAML); one-line ConfigError
+    (InputError for an unreadable or malformed ``spring.map``, resolved against
+    ``base_dir``, default the working directory)."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the top level must be a mapping, got {type(data).__name__}")
     _keys(data, TOP_KEYS, source=source, where="")
@@ -357,7 +371,13 @@ def parse_timeline(data: object, *, source: str = "<timeline>") -> Timeline:
     if ticks > MAX_TICKS:
         raise _err(source, "phases", f"{start:g} s of phases and {first.warmup:g} s of warm-up "
                    f"take {ticks:.4g} control ticks, more than the {MAX_TICKS} a run may take")
-    return Timeline(name, spring, tuple(phases), blend, data, source)
+    smap = None
+    if spring.map is not None:
+        from adaptive_spring.springmap import load_map
+
+        path = Path(spring.map)
+        smap = load_map(path if path.is_absolute() or base_dir is None else base_dir / path)
+    return Timeline(name, spring, tuple(phases), blend, data, source, smap)
 
 
 def load_timeline(path: Path | str) -> Timeline:
@@ -367,7 +387,7 @@ def load_timeline(path: Path | str) -> Timeline:
 
     source = str(path)
     return parse_timeline(load_yaml(read_text(path, what="timeline"), source=source),
-                          source=source)  # fmt: skip
+                          source=source, base_dir=Path(path).parent)  # fmt: skip
 
 
 def with_phase_durations(tl: Timeline, durations: list[float]) -> Timeline:
