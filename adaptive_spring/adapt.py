@@ -361,6 +361,7 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
     if name == "adaptive":
         est_cfg = est_lib.default_config(dt=dt)
         estimator = est_lib.SpringEstimator(config=est_cfg)
+        settle = est_cfg.window_cycles - 1  # the restarted window is full of the new task
         if use_map and tl.spring_map is not None:
             sp, s0 = tl.spring, tl.first
             ff = FeedForward(spring_map=tl.spring_map, mechanism=sp.mechanism,
@@ -394,7 +395,7 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
                 elif ff is not None and (p.scenario.T, p.scenario.A, p.scenario.h0) != ff.task:
                     s = p.scenario  # a commanded change (the mass is not announced)
                     g = ff.phase_start(T=s.T, A=s.A, h0=s.h0, k_installed=k, sample=i)
-                    policy.set_goal(k=g.k, alpha0=g.alpha0)
+                    policy.set_goal(k=g.k, alpha0=g.alpha0, settle_cycle=settle)
                     estimator = est_lib.SpringEstimator(config=est_cfg)
             stepper.tick(row)
             alpha, tau = float(row[_ALPHA]), float(row[_TAU])
@@ -409,7 +410,7 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
                     if e is not None and ff is not None:
                         g = ff.observe(estimate=e, k_installed=k, sample=i)
                         if g is not None:  # a load change: the map, then a fresh window
-                            policy.set_goal(k=g.k, alpha0=g.alpha0)
+                            policy.set_goal(k=g.k, alpha0=g.alpha0, settle_cycle=settle)
                             estimator = est_lib.SpringEstimator(config=est_cfg)
                             e = None
                     cmd = policy.step(estimate=e)

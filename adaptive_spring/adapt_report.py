@@ -9,7 +9,11 @@ replaces ``results/<name>/`` as a whole (``ADAPT_RESULT_FILES`` are its own entr
   target for the others.
 - ``table.csv`` / ``table.md``: one row per phase and policy, columns ``TABLE_COLUMNS``.
   ``range_limited`` / ``alpha0_needed`` say whether the phase's constrained optimum is
-  held by ``ref_range`` and the alpha0 it would have needed.
+  held by ``ref_range`` and the alpha0 it would have needed. With a ``spring.map``
+  the columns ``adapt.MAP_KEYS`` follow (filled on the adaptive rows: its
+  cycles_to_converge and P_settled without the map, the cycles the map saves, the load
+  estimate at the phase end, kg, and the axes its goals were clamped on), and
+  ``table.md`` ends with a table of them.
 - ``fig_adapt.png``: alpha0 (and k, adjustable mechanism) against time per policy with
   the oracle's, and the total energy per cycle against the cycle index.
 - ``metadata.json``: config and its hash, versions, git commit, model hash, conventions,
@@ -27,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_spring import estimator as est_lib
-from adaptive_spring.adapt import POLICIES, AdaptResult, EscConfig, _policy_config
+from adaptive_spring.adapt import MAP_KEYS, POLICIES, AdaptResult, EscConfig, _policy_config
 from adaptive_spring.experiment import conventions
 from adaptive_spring.io import atomic_write, atomic_write_with
 from adaptive_spring.model import model_hash, model_path
@@ -61,10 +65,16 @@ def table_rows(result: AdaptResult) -> list[dict]:
         for name, v in ph["policies"].items():
             rows.append({"phase": ph["index"], "policy": name, "m": s["m"], "T": s["T"],
                          "A": s["A"], "h0": s["h0"], "duration": s["duration"],
+                         **{k: v.get(k) for k in MAP_KEYS},
                          **{k: v[k] for k in TABLE_COLUMNS if k in v},
                          "k_oracle": ph["oracle"]["k"],
                          "alpha0_oracle": ph["oracle"]["alpha0"]})  # fmt: skip
     return rows
+
+
+def table_columns(result: AdaptResult) -> tuple[str, ...]:
+    """``TABLE_COLUMNS``, then ``MAP_KEYS`` when the timeline has a map."""
+    return TABLE_COLUMNS + (MAP_KEYS if result.without_map is not None else ())
 
 
 def _n(v: object, digits: int) -> str:
@@ -84,6 +94,21 @@ def table_md(result: AdaptResult) -> str:
                    f"| {_n(r['E_knee'], 1)} | {_n(r['E_adjust'], 2)} | {_n(r['E_total'], 1)} "
                    f"| {_n(r['cycles_to_converge'], 0)} | {_n(r['k_end'], 3)} "
                    f"| {_n(r['alpha0_end'], 3)} | {lim} |")  # fmt: skip
+    if result.without_map is not None:
+        out += ["", f"Feed-forward map {result.timeline.spring.map}: the adaptive policy with "
+                "and without it.", "",
+                "| phase | task | cycles to converge (map) | without map | saved "
+                "| P_settled map / without (W) | load estimate (kg) | clamped |",
+                "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        for r in table_rows(result):
+            if r["policy"] != "adaptive":
+                continue
+            task = f"m={r['m']:g} T={r['T']:g} A={r['A']:g} h0={r['h0']:g}"
+            out.append(f"| {r['phase']} | {task} | {_n(r['cycles_to_converge'], 0)} "
+                       f"| {_n(r['cycles_to_converge_without_map'], 0)} "
+                       f"| {_n(r['cycles_saved_by_map'], 0)} | {_n(r['P_settled'], 3)} / "
+                       f"{_n(r['P_settled_without_map'], 3)} | {_n(r['m_estimate'], 2)} "
+                       f"| {r['map_clamped'] or '-'} |")  # fmt: skip
     return "\n".join(out) + "\n"
 
 
@@ -114,10 +139,22 @@ def metadata(result: AdaptResult, *, esc: EscConfig) -> dict:
         "esc": asdict(esc),
         "energy": "E_knee = K*sum(tau_motor^2)*dt per cycle; E_adjust = policy.adjust_energy "
                   "of each tick's alpha0 move (k moves not costed); E_total = E_knee + E_adjust",
+        **({"map": _map_meta(result)} if result.without_map is not None else {}),
         "wall_s": result.wall_s,
         "policy_wall_s": {n: r.wall_s for n, r in result.runs.items()},
         "command": sys.argv,
     }
+
+
+def _map_meta(result: AdaptResult) -> dict:
+    smap = result.timeline.spring_map
+    return {"file": smap.source, "sha256": smap.sha256, "axes": list(smap.axes),
+            "values": {f: v.tolist() for f, v in smap.values.items()},
+            "refined_rows": smap.refined,
+            "goals": result.runs["adaptive"].feed_forward,
+            "semantics": "adaptive starts each commanded phase (T, A or h0 changed) and each "
+                         "detected load change at the map's optimum for the commanded task and "
+                         "its load estimate; see adaptive_spring/springmap.py"}  # fmt: skip
 
 
 def draw(result: AdaptResult, path: Path) -> None:
@@ -174,7 +211,7 @@ def write_results(result: AdaptResult, out_dir: Path, *, esc: EscConfig | None =
     esc = esc or EscConfig()
     files = {
         "cycles.csv": _csv(result.cycles, CYCLE_COLUMNS),
-        "table.csv": _csv(table_rows(result), TABLE_COLUMNS),
+        "table.csv": _csv(table_rows(result), table_columns(result)),
         "table.md": table_md(result),
         "metadata.json": json.dumps(metadata(result, esc=esc), indent=2) + "\n",
     }

@@ -183,6 +183,7 @@ class SpringPolicy:
         self.goal_k, self.goal_alpha0 = self.k, self.alpha0
         self.last: Target | None = None
         self._unconfirmed: Target | None = None
+        self._settle_cycle: int | None = None
 
     def _target(self, e: Estimate) -> Target | None:
         cfg = self.cfg
@@ -204,17 +205,26 @@ class SpringPolicy:
             if u is None or abs(u.alpha0 - t.alpha0) > cfg.confirm_tol:
                 return  # wait for the next estimate to agree
         self._unconfirmed = None
-        if jump > cfg.deadband_alpha0:
+        exact = self._settle_cycle is not None and e.cycle >= self._settle_cycle
+        if exact:
+            self._settle_cycle = None
+        if jump > cfg.deadband_alpha0 or exact:
             self.goal_alpha0 = t.alpha0
         if cfg.mechanism == "adjustable":
-            if abs(t.k - self.goal_k) > cfg.deadband_k * max(self.goal_k, 1e-9):
+            if exact or abs(t.k - self.goal_k) > cfg.deadband_k * max(self.goal_k, 1e-9):
                 self.goal_k = t.k
 
-    def set_goal(self, *, k: float, alpha0: float) -> None:
+    def set_goal(self, *, k: float, alpha0: float, settle_cycle: int | None = None) -> None:
         """Head for ``(k, alpha0)`` (a feed-forward, e.g. ``springmap.FeedForward``),
         clamped into the limits (k only for the adjustable mechanism); an unconfirmed
-        target is dropped. The setpoint still moves at the rate limits."""
+        target is dropped. The setpoint still moves at the rate limits.
+
+        settle_cycle: the first later estimate whose ``cycle`` is at least this (for an
+        estimator restarted with the goal: its window is then full of the new task) is
+        acted on without the deadband, once, so the feed-forward's own error is not
+        kept hidden under the deadband."""
         cfg = self.cfg
+        self._settle_cycle = settle_cycle
         self.goal_alpha0 = _clamp(alpha0, *cfg.ref_range)
         if cfg.mechanism == "adjustable":
             self.goal_k = _clamp(k, *cfg.k_range)

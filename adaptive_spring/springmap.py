@@ -18,8 +18,12 @@ that differs from a constant field names it too): the map knows nothing there.
 
 The optimum under a mechanism (:meth:`SpringMap.optimum`):
 
-- adjustable: ``k`` clamped to ``k_range``, then alpha0 for that k (below), clamped to
-  ``ref_range``;
+- adjustable: ``k`` clamped to ``k_range``, then alpha0 for that k (below). When that
+  alpha0 lies outside ``ref_range``, alpha0 is the range's edge and k keeps the static
+  torque ``k*(abar - alpha0)`` of the map's line (clamped to ``k_range``): the
+  constrained optimum re-optimises k on the edge, which needs the angle's variance (not
+  in the table), but the static torque is the cost's dominant term (6 kg, T = 0.94 s:
+  k 19.3 against the oracle's 19.4, where clamping alpha0 alone gives 22.8);
 - fixed k (``k_installed``): the least-squares line passes through the centroid
   ``(abar, tau_bar)`` of the samples, ``tau_bar = -k*(abar - alpha0)``, and the best
   alpha0 at another stiffness ``k_i`` is ``abar + tau_bar/k_i``, i.e.
@@ -130,12 +134,20 @@ class SpringMap:
         the limits; ``sag``: measured minus reference mean knee angle, rad."""
         p = self.lookup(m=m, T=T, A=A, h0=h0)
         abar = mean_knee_angle(T=T, A=A, h0=h0) + sag
+        lo, hi = ref_range
+        k_lo, k_hi = max(k_range[0], 1e-9), k_range[1]
         if mechanism == "adjustable":
-            k = min(max(p.k, max(k_range[0], 1e-9)), k_range[1])
+            k = min(max(p.k, k_lo), k_hi)
         else:
             k = k_installed
         a0 = abar + p.k / k * (p.alpha0 - abar) if k > 0 else p.alpha0
-        a0 = min(max(a0, ref_range[0]), ref_range[1])
+        if mechanism == "adjustable" and not lo <= a0 <= hi:
+            # on the range's edge keep the static torque k*(abar - alpha0)
+            edge = lo if a0 < lo else hi
+            if abar != edge:
+                k = min(max(p.k * (abar - p.alpha0) / (abar - edge), k_lo), k_hi)
+                a0 = abar + p.k / k * (p.alpha0 - abar)
+        a0 = min(max(a0, lo), hi)
         return MapPoint(k, a0, p.clamped)
 
     def static_torque(self, *, m: float, T: float, A: float, h0: float, abar: float) -> float:
