@@ -195,6 +195,8 @@ class SpringPolicy:
 
     def _consider(self, e: Estimate) -> None:
         cfg = self.cfg
+        if self._settle_cycle is not None and e.cycle < self._settle_cycle:
+            return  # a feed-forward goal holds until the window is full of the new task
         t = self._target(e)
         if t is None:  # degenerate window: no update
             return
@@ -219,10 +221,11 @@ class SpringPolicy:
         clamped into the limits (k only for the adjustable mechanism); an unconfirmed
         target is dropped. The setpoint still moves at the rate limits.
 
-        settle_cycle: the first later estimate whose ``cycle`` is at least this (for an
-        estimator restarted with the goal: its window is then full of the new task) is
-        acted on without the deadband, once, so the feed-forward's own error is not
-        kept hidden under the deadband."""
+        settle_cycle: estimates with a smaller ``cycle`` are ignored (the goal holds),
+        and the first one whose ``cycle`` is at least this (for an estimator restarted
+        with the goal: its window is then full of the new task) is acted on without
+        the deadband, once, so the feed-forward's own error is not kept hidden under
+        the deadband; the usual rules go on from there."""
         cfg = self.cfg
         self._settle_cycle = settle_cycle
         self.goal_alpha0 = _clamp(alpha0, *cfg.ref_range)

@@ -213,3 +213,27 @@ def test_map_through_the_cli_on_a_load_step(tmp_path, capsys):
     assert meta["map"]["axes"] == ["m", "T", "A"] and len(meta["map"]["sha256"]) == 64
     assert any(g["reason"] == "load" for g in meta["map"]["goals"])
     assert not math.isnan(a["P_settled_without_map"])
+
+
+def test_a_feed_forward_goal_holds_until_the_window_is_full_then_settles_exactly():
+    from adaptive_spring.estimator import Estimate
+    from adaptive_spring.policy import SpringPolicy, default_config
+
+    def est(a0: float, cycle: int) -> Estimate:
+        x = 0.2 * np.sin(np.linspace(0, 2 * np.pi, 200, endpoint=False))
+        st = Stats.of(x, -7.0 * (x - 0.7 - a0))  # ref -0.7: optimum alpha0 = a0 at k 7
+        return Estimate(cycle=cycle, sample=0, k=7.0, alpha0=a0, stats=st, ref=-0.7,
+                        period_s=1.88, ptp=0.4, steps=0, outliers=0, cycle_k=7.0,
+                        cycle_alpha0=a0)  # fmt: skip
+
+    pol = SpringPolicy(config=default_config(dt=0.01), k0=7.0, alpha0_0=-2.4)
+    pol.set_goal(k=7.0, alpha0=-2.6, settle_cycle=3)
+    for c in range(3):  # a partly filled window: ignored, the map's goal holds
+        pol.step(estimate=est(-2.3, c))
+        assert pol.goal_alpha0 == -2.6
+    pol.step(estimate=est(-2.61, 3))  # within the deadband, but settled once
+    assert pol.goal_alpha0 == pytest.approx(-2.61)
+    pol.step(estimate=est(-2.62, 4))  # then the deadband as usual
+    assert pol.goal_alpha0 == pytest.approx(-2.61)
+    pol.set_goal(k=7.0, alpha0=-9.0)
+    assert pol.goal_alpha0 == -2.8  # clamped into ref_range
