@@ -183,6 +183,7 @@ class SpringPolicy:
         self.goal_k, self.goal_alpha0 = self.k, self.alpha0
         self.last: Target | None = None
         self._unconfirmed: Target | None = None
+        self._settle_cycle: int | None = None
 
     def _target(self, e: Estimate) -> Target | None:
         cfg = self.cfg
@@ -194,6 +195,8 @@ class SpringPolicy:
 
     def _consider(self, e: Estimate) -> None:
         cfg = self.cfg
+        if self._settle_cycle is not None and e.cycle < self._settle_cycle:
+            return  # a feed-forward goal holds until the window is full of the new task
         t = self._target(e)
         if t is None:  # degenerate window: no update
             return
@@ -204,11 +207,31 @@ class SpringPolicy:
             if u is None or abs(u.alpha0 - t.alpha0) > cfg.confirm_tol:
                 return  # wait for the next estimate to agree
         self._unconfirmed = None
-        if jump > cfg.deadband_alpha0:
+        exact = self._settle_cycle is not None and e.cycle >= self._settle_cycle
+        if exact:
+            self._settle_cycle = None
+        if jump > cfg.deadband_alpha0 or exact:
             self.goal_alpha0 = t.alpha0
         if cfg.mechanism == "adjustable":
-            if abs(t.k - self.goal_k) > cfg.deadband_k * max(self.goal_k, 1e-9):
+            if exact or abs(t.k - self.goal_k) > cfg.deadband_k * max(self.goal_k, 1e-9):
                 self.goal_k = t.k
+
+    def set_goal(self, *, k: float, alpha0: float, settle_cycle: int | None = None) -> None:
+        """Head for ``(k, alpha0)`` (a feed-forward, e.g. ``springmap.FeedForward``),
+        clamped into the limits (k only for the adjustable mechanism); an unconfirmed
+        target is dropped. The setpoint still moves at the rate limits.
+
+        settle_cycle: estimates with a smaller ``cycle`` are ignored (the goal holds),
+        and the first one whose ``cycle`` is at least this (for an estimator restarted
+        with the goal: its window is then full of the new task) is acted on without
+        the deadband, once, so the feed-forward's own error is not kept hidden under
+        the deadband; the usual rules go on from there."""
+        cfg = self.cfg
+        self._settle_cycle = settle_cycle
+        self.goal_alpha0 = _clamp(alpha0, *cfg.ref_range)
+        if cfg.mechanism == "adjustable":
+            self.goal_k = _clamp(k, *cfg.k_range)
+        self._unconfirmed = None
 
     def step(self, *, estimate: Estimate | None = None) -> Command:
         """One control sample; ``estimate``: a new estimate published at this sample."""
