@@ -12,6 +12,17 @@ Schema (every key optional except ``name``; unknown keys are errors)::
       m: [4.1, 8.1]
       T: [0.94, 1.88]
     refine: true                 # refit on the spring re-run and re-run the refined spring
+    plots:                       # figures of a grid sweep
+      map: [T, m]                # the two axes of the heat maps (x, then y)
+    springs:                     # a spring grid: every listed spring, every scenario
+      k: [0.5, 1.0, 1.5]         # N*m/rad, each >= 0
+      alpha0: [-0.4, -0.3]       # rad
+
+``plots.map`` names two distinct grid axes, both listed in ``grid``; without it the
+maps use the two grid axes with the most values (ties in schema order, then put in
+schema order). It needs a grid. ``springs`` lists the stiffnesses and rest angles of a
+spring grid (``landscape.run_landscape``): at least one value each, finite, ``k >= 0``,
+at most ``MAX_SPRINGS`` springs (``len(k) * len(alpha0)``).
 
 The scenario keys, their units, defaults and limits are ``scenario.FIELDS``; the grid
 axes are the fields marked ``grid``. Units are SI and radians.
@@ -57,14 +68,47 @@ from adaptive_spring.scenario import (
     Schema,
 )
 
-__all__ = ["Grid", "ScenarioOverrides", "SweepConfig", "load_config", "parse_config"]
+__all__ = [
+    "Grid", "ScenarioOverrides", "SpringGrid", "SweepConfig", "load_config", "parse_config",
+]
 
 MAX_DEPTH = 32  # nesting of the YAML document
 MAX_EXPANDED = 1_000_000  # nodes + scalar characters after alias expansion
 MAX_SCENARIOS = 10_000  # scenarios in one sweep
+MAX_SPRINGS = 1024  # springs in a spring grid (each is simulated for every scenario)
 NAME_RULE = (
     "must be a plain file name: letters, digits, '_', '.' and '-', not starting with '.' or '-'"
 )
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class PlotsFile(_Strict):
+    """The config's ``plots`` mapping."""
+
+    map: list[str] | None = None
+
+
+class SpringsFile(_Strict):
+    """The config's ``springs`` mapping (both keys required)."""
+
+    k: list[float]
+    alpha0: list[float]
+
+
+@dataclass(frozen=True)
+class SpringGrid:
+    """A validated spring grid: stiffnesses k (N*m/rad, each >= 0) and rest angles
+    alpha0 (rad), in config order. Every (k, alpha0) pair is one spring."""
+
+    k: tuple[float, ...]
+    alpha0: tuple[float, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.k) * len(self.alpha0)
 
 
 @functools.cache
@@ -79,13 +123,21 @@ def sweep_model(schema: Schema = SCHEMA) -> type[BaseModel]:
         variants: list[schema.overrides] | None = None  # type: ignore[valid-type]
         grid: schema.grid | None = None  # type: ignore[valid-type]
         refine: bool = True
+        plots: PlotsFile | None = None
+        springs: SpringsFile | None = None
 
     return SweepFile
 
 
 @dataclass(frozen=True)
 class SweepConfig:
-    """A validated sweep: its name, the scenarios in order and their labels."""
+    """A validated sweep: its name, the scenarios in order and their labels.
+
+    grid: axis -> values of a grid config, in config order (empty for variants).
+    base: every scenario field's base value (the config's ``base`` over the defaults).
+    map_axes: the heat maps' (x, y) axes of a grid config, None for variants or a
+    grid of one axis. springs: the spring grid, or None.
+    """
 
     name: str
     scenarios: tuple[Scenario, ...]
@@ -94,6 +146,10 @@ class SweepConfig:
     raw: dict
     source: str
     overrides: dict = field(default_factory=dict)
+    grid: dict = field(default_factory=dict)
+    base: dict = field(default_factory=dict)
+    map_axes: tuple[str, str] | None = None
+    springs: SpringGrid | None = None
 
     @property
     def hash(self) -> str:
@@ -211,9 +267,67 @@ def parse_config(
     if len(set(labels)) != len(labels):
         dup = next(x for x in labels if labels.count(x) > 1)
         raise ConfigError(f"{source}: label {dup!r} is used by more than one scenario")
+    grid = {k: tuple(v) for k, v in axes.items()} if cfg.grid is not None else {}
     return SweepConfig(
-        cfg.name, tuple(scenarios), tuple(labels), cfg.refine, data, source, overrides
-    )
+        cfg.name, tuple(scenarios), tuple(labels), cfg.refine, data, source, overrides,
+        grid=grid,
+        base={**schema.defaults(), **base, **overrides},
+        map_axes=_map_axes(cfg.plots, grid, source, schema),
+        springs=_springs(cfg.springs, source),
+    )  # fmt: skip
+
+
+def default_map_axes(grid: dict, schema: Schema = SCHEMA) -> tuple[str, str] | None:
+    """The two axes with the most values (ties in schema order), in schema order;
+    None for fewer than two axes."""
+    order = [f.name for f in schema.fields]
+    ranked = sorted(grid, key=lambda a: (-len(grid[a]), order.index(a)))[:2]
+    return tuple(sorted(ranked, key=order.index)) if len(ranked) == 2 else None  # type: ignore[return-value]
+
+
+def _map_axes(
+    plots: PlotsFile | None, grid: dict, source: str, schema: Schema
+) -> tuple[str, str] | None:
+    if plots is None or plots.map is None:
+        return default_map_axes(grid, schema)
+    axes = plots.map
+    if len(axes) != 2 or axes[0] == axes[1]:
+        raise ConfigError(
+            f"{source}: plots.map: must name two different grid axes (got {_quote(axes)})"
+        )
+    if not grid:
+        raise ConfigError(f"{source}: plots.map: maps need a 'grid' (this config has none)")
+    for a in axes:
+        if a not in grid:
+            listed = ", ".join(grid)
+            raise ConfigError(
+                f"{source}: plots.map: {clip(a, 40)!r} is not an axis of the grid "
+                f"(grid axes: {listed})"
+            )
+    return (axes[0], axes[1])
+
+
+def _springs(springs: SpringsFile | None, source: str) -> SpringGrid | None:
+    if springs is None:
+        return None
+    for key in ("k", "alpha0"):
+        values = getattr(springs, key)
+        if not values:
+            raise ConfigError(f"{source}: springs.{key}: must list at least one value")
+        for i, v in enumerate(values):
+            if not math.isfinite(v):
+                raise ConfigError(f"{source}: springs.{key}[{i}]: must be finite (got {v!r})")
+            if key == "k" and v < 0:
+                raise ConfigError(
+                    f"{source}: springs.k[{i}]: a spring stiffness must be >= 0 (got {v!r})"
+                )
+    grid = SpringGrid(tuple(springs.k), tuple(springs.alpha0))
+    if grid.size > MAX_SPRINGS:
+        raise ConfigError(
+            f"{source}: springs: {len(grid.k)} k x {len(grid.alpha0)} alpha0 = {grid.size} "
+            f"springs, more than the {MAX_SPRINGS} a spring grid may have"
+        )
+    return grid
 
 
 # -- YAML ---------------------------------------------------------------------------------

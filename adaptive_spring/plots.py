@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from adaptive_spring.config import SweepConfig
     from adaptive_spring.plotworker import PlotWorker
     from adaptive_spring.sweep import ScenarioOutcome
 
@@ -241,3 +242,202 @@ def warm_up() -> None:
     ax.set_title("warm-up", fontsize=7)
     fig.legend(fontsize=7)
     fig.savefig(io.BytesIO(), dpi=DPI, format="png")
+
+
+# -- design-space maps: drawn from table rows, never from logs ------------------------
+MAP_COLUMNS = ("k", "alpha0", "ratio")
+MAP_FILES = tuple(f"fig_map_{c}.png" for c in MAP_COLUMNS)
+MAP_AXES = ("m", "T", "A", "h0")  # the grid axes, as columns of table.csv
+MAX_FACETS = 4  # facet rows and columns, each
+MAP_TEXT_CELLS = 144  # cells per figure up to which each cell's value is printed
+_MAP_LABELS = {
+    "k": ("fitted stiffness k*", "N·m/rad", 1.0),
+    "alpha0": ("fitted rest angle α0*", "rad", 1.0),
+    "ratio": ("energy ratio Ea/E0 with the closed-form spring", "%", 100.0),
+}
+_AXIS_UNITS = {"m": "kg", "T": "s", "A": "m", "h0": "m"}
+PNG_METADATA = {"Software": None}  # no version string: the same rows give the same bytes
+
+
+def _num(v: object) -> float:
+    """A table cell as a float (rows may come from table.csv as strings); NaN if none."""
+    try:
+        return float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _distinct(values: list[float]) -> tuple[float, ...]:
+    return tuple(dict.fromkeys(values))
+
+
+@dataclass(frozen=True)
+class MapLayout:
+    """How a grid's rows are laid out on the maps.
+
+    x, y: the map axes (table columns) and their values in first-seen row order, i.e.
+    config order. facet_cols, facet_rows: (axis, values) of the further axes drawn as
+    small multiples, or None. held: further axis -> the one value drawn.
+    """
+
+    x: str
+    xs: tuple[float, ...]
+    y: str
+    ys: tuple[float, ...]
+    facet_cols: tuple[str, tuple[float, ...]] | None
+    facet_rows: tuple[str, tuple[float, ...]] | None
+    held: dict
+
+
+def map_layout(rows: list[dict], *, axes: tuple[str, str], base: dict | None = None) -> MapLayout:
+    """Lay out rows (dicts with the ``MAP_AXES`` columns) on two map axes.
+
+    Every other column of ``MAP_AXES`` with more than one value in the rows is a further
+    axis. In ``MAP_AXES`` order, each further axis of at most ``MAX_FACETS`` values
+    becomes the facet columns, then the facet rows; every other further axis (more
+    than ``MAX_FACETS`` values, or no facet dimension left) is held at its base value:
+    ``base[axis]`` (the config's base) if the axis has that value, otherwise its first
+    value in row order.
+    """
+    x, y = axes
+    for a in axes:
+        if a not in MAP_AXES:
+            raise ValueError(f"map axis {a!r} is not one of {MAP_AXES}")
+    values = {a: _distinct([_num(r[a]) for r in rows]) for a in MAP_AXES}
+    facets: list[tuple[str, tuple[float, ...]]] = []
+    held = {}
+    for a in MAP_AXES:
+        if a in axes or len(values[a]) < 2:
+            continue
+        if len(values[a]) <= MAX_FACETS and len(facets) < 2:
+            facets.append((a, values[a]))
+        else:
+            b = _num((base or {}).get(a))
+            held[a] = b if b in values[a] else values[a][0]
+    kept = [r for r in rows if all(_num(r[a]) == v for a, v in held.items())]
+    return MapLayout(
+        x, _distinct([_num(r[x]) for r in kept]), y, _distinct([_num(r[y]) for r in kept]),
+        facets[0] if facets else None, facets[1] if len(facets) > 1 else None, held,
+    )  # fmt: skip
+
+
+def map_values(rows: list[dict], layout: MapLayout, column: str) -> np.ndarray:
+    """(n_facet_rows, n_facet_cols, len(ys), len(xs)) values of ``column``; NaN where
+    there is no row, the row failed (status other than "ok") or the value is NaN."""
+    fr = layout.facet_rows[1] if layout.facet_rows else (None,)
+    fc = layout.facet_cols[1] if layout.facet_cols else (None,)
+    out = np.full((len(fr), len(fc), len(layout.ys), len(layout.xs)), np.nan)
+    seen = set()
+    for r in rows:
+        if any(_num(r[a]) != v for a, v in layout.held.items()):
+            continue
+        i = fr.index(_num(r[layout.facet_rows[0]])) if layout.facet_rows else 0
+        j = fc.index(_num(r[layout.facet_cols[0]])) if layout.facet_cols else 0
+        key = (i, j, layout.ys.index(_num(r[layout.y])), layout.xs.index(_num(r[layout.x])))
+        if key in seen:
+            continue  # a scenario listed twice: its first row
+        seen.add(key)
+        if r.get("status") == "ok":
+            out[key] = _num(r[column])
+    return out
+
+
+def _axis_label(a: str) -> str:
+    return f"{a} ({_AXIS_UNITS[a]})" if a in _AXIS_UNITS else a
+
+
+def heat_map(rows: list[dict], layout: MapLayout, column: str, path: str) -> None:
+    """One map: ``column`` over (x, y) of the layout, a panel per facet, one colour scale;
+    failed or missing scenarios are blank cells."""
+    name, unit, scale = _MAP_LABELS[column]
+    vals = map_values(rows, layout, column) * scale
+    nr, nc, ny, nx = vals.shape
+    w, h = 0.45 * nx + 1.3, 0.35 * ny + 1.0
+    fig = _figure(figsize=(min(16.0, nc * w + 1.2), min(16.0, nr * h + 0.9)))
+    axes = fig.subplots(nr, nc, squeeze=False, sharex=True, sharey=True)
+    finite = vals[np.isfinite(vals)]
+    lo, hi = (finite.min(), finite.max()) if finite.size else (0.0, 1.0)
+    if lo == hi:
+        lo, hi = lo - 0.5, hi + 0.5
+    from matplotlib import colormaps
+
+    cmap = colormaps["viridis"].with_extremes(bad="white")
+    text = nr * nc * ny * nx <= MAP_TEXT_CELLS
+    mesh = None
+    for i in range(nr):
+        for j in range(nc):
+            ax = axes[i, j]
+            v = np.ma.masked_invalid(vals[i, j])
+            mesh = ax.pcolormesh(np.arange(nx + 1) - 0.5, np.arange(ny + 1) - 0.5, v,
+                                 cmap=cmap, vmin=lo, vmax=hi)  # fmt: skip
+            if text:
+                for (yi, xi), z in np.ndenumerate(vals[i, j]):
+                    if np.isfinite(z):
+                        dark = (z - lo) / (hi - lo) < 0.5
+                        ax.text(xi, yi, f"{z:.3g}", ha="center", va="center", fontsize=6,
+                                color="white" if dark else "black")  # fmt: skip
+            parts = []
+            if layout.facet_rows:
+                parts.append(f"{layout.facet_rows[0]}={layout.facet_rows[1][i]:g}")
+            if layout.facet_cols:
+                parts.append(f"{layout.facet_cols[0]}={layout.facet_cols[1][j]:g}")
+            if parts:
+                ax.set_title(", ".join(parts), fontsize=7)
+            ax.set_xticks(range(nx), [f"{x:g}" for x in layout.xs])
+            ax.set_yticks(range(ny), [f"{y:g}" for y in layout.ys])
+            ax.tick_params(labelsize=6)
+    for ax in axes[-1, :]:
+        ax.set_xlabel(_axis_label(layout.x), fontsize=7)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(_axis_label(layout.y), fontsize=7)
+    held = ", ".join(f"{a}={v:g}" for a, v in layout.held.items())
+    fig.suptitle(f"{name}" + (f" ({held})" if held else "") + "; blank: failed", fontsize=8)
+    bottom, top = 0.5 / fig.get_figheight(), 1 - 0.45 / fig.get_figheight()
+    fig.subplots_adjust(left=0.9 / fig.get_figwidth(), right=0.86, bottom=bottom, top=top,
+                        wspace=0.08, hspace=0.3)  # fmt: skip
+    cax = fig.add_axes((0.88, bottom, 0.025, top - bottom))
+    cbar = fig.colorbar(mesh, cax=cax)
+    cbar.set_label(f"{column} ({unit})", fontsize=7)
+    cbar.ax.tick_params(labelsize=6)
+    fig.savefig(path, dpi=DPI, format="png", pil_kwargs=PNG_OPTIONS, metadata=PNG_METADATA)
+
+
+def draw_map(name: str, rows: list[dict], axes: tuple[str, str], base: dict | None,
+             out_dir: Path) -> Path:  # fmt: skip
+    """Draw one of ``MAP_FILES`` from table rows into ``out_dir``, atomically."""
+    from adaptive_spring.io import atomic_write_with
+
+    preload()
+    column = MAP_COLUMNS[MAP_FILES.index(name)]
+    layout = map_layout(rows, axes=axes, base=base)
+    path = Path(out_dir) / name
+    atomic_write_with(path, lambda tmp: heat_map(rows, layout, column, tmp))
+    return path
+
+
+def draw_maps(
+    rows: list[dict], *, axes: tuple[str, str], out_dir: Path, base: dict | None = None
+) -> list[Path]:
+    """Draw every map (``MAP_FILES``) of table rows (dicts with ``sweep.TABLE_COLUMNS``,
+    numbers or their table.csv strings) over ``axes`` (x, y) into ``out_dir``; ``base``:
+    see ``map_layout``. Returns the paths."""
+    return [draw_map(name, rows, tuple(axes), base, Path(out_dir)) for name in MAP_FILES]
+
+
+def grid_maps(cfg: SweepConfig, rows: list[dict], out_dir: Path) -> list[Path]:
+    """The maps of a sweep's rows, if its config is a grid of two or more axes (else
+    none): the hook of ``report.write_results``."""
+    if cfg.map_axes is None:
+        return []
+    return draw_maps(rows, axes=cfg.map_axes, out_dir=out_dir, base=cfg.base)
+
+
+def submit_maps(worker: PlotWorker, cfg: SweepConfig, rows: list[dict], out_dir: Path) -> list[Path]:
+    """Queue ``grid_maps`` on a PlotWorker (one job per map); returns the paths they
+    will have."""
+    if cfg.map_axes is None:
+        return []
+    rows = [dict(r) for r in rows]
+    for name in MAP_FILES:
+        worker.submit(draw_map, name, rows, cfg.map_axes, dict(cfg.base), Path(out_dir), name=name)
+    return [Path(out_dir) / name for name in MAP_FILES]
