@@ -432,7 +432,9 @@ def grid_maps(cfg: SweepConfig, rows: list[dict], out_dir: Path) -> list[Path]:
     return draw_maps(rows, axes=cfg.map_axes, out_dir=out_dir, base=cfg.base)
 
 
-def submit_maps(worker: PlotWorker, cfg: SweepConfig, rows: list[dict], out_dir: Path) -> list[Path]:
+def submit_maps(
+    worker: PlotWorker, cfg: SweepConfig, rows: list[dict], out_dir: Path
+) -> list[Path]:
     """Queue ``grid_maps`` on a PlotWorker (one job per map); returns the paths they
     will have."""
     if cfg.map_axes is None:
@@ -441,3 +443,83 @@ def submit_maps(worker: PlotWorker, cfg: SweepConfig, rows: list[dict], out_dir:
     for name in MAP_FILES:
         worker.submit(draw_map, name, rows, cfg.map_axes, dict(cfg.base), Path(out_dir), name=name)
     return [Path(out_dir) / name for name in MAP_FILES]
+
+
+# -- the energy landscape over a spring grid --------------------------------------------
+def landscape_file(label: str) -> str:
+    return f"fig_landscape_{label}.png"
+
+
+def landscape_figure(points: list[dict], row: dict, path: str) -> None:
+    """Energy over (k, alpha0) of one scenario, from landscape rows (``k``, ``alpha0``,
+    ``E``, ``status``; see ``landscape.LANDSCAPE_COLUMNS``) and its table row: the
+    closed-form (``k``, ``alpha0``) and refined (``k_refined``, ``alpha0_refined``)
+    springs are marked, and the grid point of least energy. Failed runs are blank."""
+    ks = sorted(_distinct([_num(p["k"]) for p in points]))
+    a0s = sorted(_distinct([_num(p["alpha0"]) for p in points]))
+    E = np.full((len(a0s), len(ks)), np.nan)
+    for p in points:
+        if p.get("status") == "ok":
+            E[a0s.index(_num(p["alpha0"])), ks.index(_num(p["k"]))] = _num(p["E"])
+    fig = _figure(figsize=(6.0, 4.4))
+    ax = fig.subplots()
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.12, top=0.86)
+    from matplotlib import colormaps
+
+    cmap = colormaps["viridis"].with_extremes(bad="white")
+    from matplotlib.colors import LogNorm
+
+    finite = E[np.isfinite(E)]
+    # log scale: the valley around the optimum is orders of magnitude below the rim
+    norm = LogNorm() if finite.size and finite.min() > 0 and finite.max() > finite.min() else None
+    mesh = ax.pcolormesh(np.array(ks), np.array(a0s), np.ma.masked_invalid(E), cmap=cmap,
+                         shading="nearest", norm=norm)  # fmt: skip
+    cbar = fig.colorbar(mesh, ax=ax)
+    cbar.set_label("knee Joule energy E (J, log scale)" if norm else "knee Joule energy E (J)",
+                   fontsize=8)  # fmt: skip
+    cbar.ax.tick_params(labelsize=7)
+    marks = (
+        ("k", "alpha0", "Ea", "closed-form", "X", "red"),
+        ("k_refined", "alpha0_refined", "Ea_refined", "refined", "P", "orange"),
+    )
+    for kc, ac, ec, name, marker, color in marks:
+        k, a0, e = _num(row.get(kc)), _num(row.get(ac)), _num(row.get(ec))
+        if math.isfinite(k) and math.isfinite(a0):
+            ax.plot([k], [a0], marker=marker, ls="", ms=9, color=color, mec="black",
+                    label=f"{name} k={k:.3f}, α0={a0:.3f}, E={e:.4g} J")  # fmt: skip
+    if np.isfinite(E).any():
+        i, j = np.unravel_index(np.nanargmin(E), E.shape)
+        best = f"grid minimum k={ks[j]:.3f}, α0={a0s[i]:.3f}, E={E[i, j]:.4g} J"
+        ax.plot([ks[j]], [a0s[i]], marker="o", ls="", ms=11, mfc="none", mec="white", mew=1.5,
+                label=best)  # fmt: skip
+    ax.set_xlabel("spring stiffness k (N·m/rad)", fontsize=8)
+    ax.set_ylabel("spring rest angle α0 (rad)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.set_title(f"{row.get('label', '')}: energy over the spring grid (blank: failed)",
+                 fontsize=8)  # fmt: skip
+    fig.legend(loc="upper center", fontsize=6, frameon=False, ncols=1)
+    fig.subplots_adjust(top=0.8)
+    fig.savefig(path, dpi=DPI, format="png", pil_kwargs=PNG_OPTIONS, metadata=PNG_METADATA)
+
+
+def draw_landscape(points: list[dict], *, row: dict, out_dir: Path) -> Path:
+    """Draw ``fig_landscape_<label>.png`` (label: ``row["label"]``) into ``out_dir``,
+    atomically, from landscape rows and the scenario's table row; returns its path."""
+    from adaptive_spring.io import atomic_write_with
+
+    preload()
+    path = Path(out_dir) / landscape_file(str(row["label"]))
+    atomic_write_with(path, lambda tmp: landscape_figure(points, row, tmp))
+    return path
+
+
+def _draw_landscape_job(points: list[dict], row: dict, out_dir: Path) -> Path:
+    return draw_landscape(points, row=row, out_dir=out_dir)
+
+
+def submit_landscape(worker: PlotWorker, points: list[dict], *, row: dict, out_dir: Path) -> Path:
+    """Queue ``draw_landscape`` on a PlotWorker; returns the path it will have."""
+    name = landscape_file(str(row["label"]))
+    worker.submit(_draw_landscape_job, [dict(p) for p in points], dict(row), Path(out_dir),
+                  name=name)  # fmt: skip
+    return Path(out_dir) / name

@@ -1,0 +1,109 @@
+"""The energy landscape of one scenario over a spring grid: the brute-force check of the fit.
+
+A config's ``springs: {k: [...], alpha0: [...]}`` (``config.SpringGrid``) lists knee
+springs; ``run_landscape`` simulates the scenario once with every (k, alpha0) pair,
+``tau_spring = -k*(alpha - alpha0)``, with the same fast path, window and energy as the
+sweep's spring runs (``experiment.run_batch``), so a grid point that equals the fitted
+spring gives exactly the sweep's ``Ea``.
+
+Data contract (plain data, so that figures are drawn from stored rows, not from runs):
+``Landscape.rows()`` gives one dict per spring with ``LANDSCAPE_COLUMNS``: the
+scenario's ``label``, ``k`` (N*m/rad), ``alpha0`` (rad), ``E`` (J, Joule energy over the
+whole-cycle window), ``P`` (W), ``status`` ("ok" or "failed") and ``reason``. Rows are
+in grid order: k outer, alpha0 inner. ``plots.draw_landscape`` draws
+``fig_landscape_<label>.png`` from these rows and the scenario's table row (its
+closed-form and refined springs).
+
+Runs go ``nthread`` at a time, each on its own compiled ``Stand``; only the energy of
+a run is kept, never its log, so memory does not grow with the grid. A stop request
+(``experiment.STOP`` or ``cancel``) raises ``experiment.Interrupted`` within one
+rollout chunk.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from adaptive_spring.config import SpringGrid
+from adaptive_spring.scenario import Scenario
+
+LANDSCAPE_COLUMNS = ("label", "k", "alpha0", "E", "P", "status", "reason")
+
+
+@dataclass
+class Landscape:
+    """Energies of one scenario over a spring grid.
+
+    k: (nk,) stiffnesses, N*m/rad. alpha0: (na,) rest angles, rad. E, P: (nk, na)
+    Joule energy (J) and mean power (W) over the whole-cycle window, NaN where the run
+    failed. status, reason: (nk, na) nested lists of str.
+    """
+
+    label: str
+    scenario: Scenario
+    k: np.ndarray
+    alpha0: np.ndarray
+    E: np.ndarray
+    P: np.ndarray
+    status: list[list[str]]
+    reason: list[list[str]]
+
+    def rows(self) -> list[dict]:
+        """One dict per spring (``LANDSCAPE_COLUMNS``), k outer, alpha0 inner."""
+        return [
+            {
+                "label": self.label, "k": float(k), "alpha0": float(a), "E": float(self.E[i, j]),
+                "P": float(self.P[i, j]), "status": self.status[i][j],
+                "reason": self.reason[i][j],
+            }  # fmt: skip
+            for i, k in enumerate(self.k)
+            for j, a in enumerate(self.alpha0)
+        ]
+
+    def minimum(self) -> tuple[float, float, float]:
+        """(k, alpha0, E) of the grid point of least energy (NaN if every run failed)."""
+        if not np.isfinite(self.E).any():
+            return (float("nan"),) * 3  # type: ignore[return-value]
+        i, j = np.unravel_index(np.nanargmin(self.E), self.E.shape)
+        return float(self.k[i]), float(self.alpha0[j]), float(self.E[i, j])
+
+
+def run_landscape(
+    scenario: Scenario,
+    springs: SpringGrid,
+    *,
+    nthread: int | None = None,
+    label: str = "",
+    cancel: threading.Event | None = None,
+) -> Landscape:
+    """Simulate ``scenario`` with every spring of ``springs``, ``nthread`` runs at a time
+    (default: one per core), and return the energies (see ``Landscape``)."""
+    from adaptive_spring.experiment import Job, run_batch
+    from adaptive_spring.model import Stand
+
+    scenario.validate()
+    pairs = [(i, j) for i in range(len(springs.k)) for j in range(len(springs.alpha0))]
+    nthread = max(1, min((os.cpu_count() or 1) if not nthread else nthread, len(pairs)))
+    stands = [Stand() for _ in range(nthread)]
+    shape = (len(springs.k), len(springs.alpha0))
+    E, P = np.full(shape, np.nan), np.full(shape, np.nan)
+    status = [[""] * shape[1] for _ in range(shape[0])]
+    reason = [[""] * shape[1] for _ in range(shape[0])]
+    for c0 in range(0, len(pairs), nthread):
+        chunk = pairs[c0 : c0 + nthread]
+        jobs = [
+            Job(stand, scenario, k=springs.k[i], ref=springs.alpha0[j])
+            for stand, (i, j) in zip(stands, chunk, strict=False)
+        ]
+        for (i, j), res in zip(chunk, run_batch(jobs, nthread=nthread, cancel=cancel),
+                               strict=True):  # fmt: skip
+            E[i, j], P[i, j] = res.E, res.P
+            status[i][j], reason[i][j] = res.status, res.reason
+    return Landscape(
+        label, scenario, np.array(springs.k, float), np.array(springs.alpha0, float),
+        E, P, status, reason,
+    )  # fmt: skip
