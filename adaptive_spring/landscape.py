@@ -25,11 +25,15 @@ from __future__ import annotations
 import os
 import threading
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from adaptive_spring.config import SpringGrid
 from adaptive_spring.scenario import Scenario
+
+if TYPE_CHECKING:
+    from adaptive_spring.model import Stand
 
 LANDSCAPE_COLUMNS = ("label", "k", "alpha0", "E", "P", "status", "reason")
 
@@ -56,8 +60,12 @@ class Landscape:
         """One dict per spring (``LANDSCAPE_COLUMNS``), k outer, alpha0 inner."""
         return [
             {
-                "label": self.label, "k": float(k), "alpha0": float(a), "E": float(self.E[i, j]),
-                "P": float(self.P[i, j]), "status": self.status[i][j],
+                "label": self.label,
+                "k": float(k),
+                "alpha0": float(a),
+                "E": float(self.E[i, j]),
+                "P": float(self.P[i, j]),
+                "status": self.status[i][j],
                 "reason": self.reason[i][j],
             }  # fmt: skip
             for i, k in enumerate(self.k)
@@ -79,16 +87,24 @@ def run_landscape(
     nthread: int | None = None,
     label: str = "",
     cancel: threading.Event | None = None,
+    stands: list[Stand] | None = None,
 ) -> Landscape:
     """Simulate ``scenario`` with every spring of ``springs``, ``nthread`` runs at a time
-    (default: one per core), and return the energies (see ``Landscape``)."""
+    (default: one per core), and return the energies (see ``Landscape``).
+
+    ``stands``: compiled stands to run on (one run per stand at a time; ``nthread`` is
+    then their number), e.g. the one a sweep thread holds; default: new ones. A stand
+    keeps the last spring it ran."""
     from adaptive_spring.experiment import Job, run_batch
     from adaptive_spring.model import Stand
 
     scenario.validate()
     pairs = [(i, j) for i in range(len(springs.k)) for j in range(len(springs.alpha0))]
-    nthread = max(1, min((os.cpu_count() or 1) if not nthread else nthread, len(pairs)))
-    stands = [Stand() for _ in range(nthread)]
+    if stands:
+        nthread = len(stands)
+    else:
+        nthread = max(1, min((os.cpu_count() or 1) if not nthread else nthread, len(pairs)))
+        stands = [Stand() for _ in range(nthread)]
     shape = (len(springs.k), len(springs.alpha0))
     E, P = np.full(shape, np.nan), np.full(shape, np.nan)
     status = [[""] * shape[1] for _ in range(shape[0])]
@@ -107,3 +123,18 @@ def run_landscape(
         label, scenario, np.array(springs.k, float), np.array(springs.alpha0, float),
         E, P, status, reason,
     )  # fmt: skip
+
+
+def landscape_csv(points: list[dict]) -> str:
+    """Landscape rows as CSV text (header ``LANDSCAPE_COLUMNS``; floats as ``repr``, so
+    reading them back gives the same numbers and the same figures)."""
+    import csv
+    import io
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(LANDSCAPE_COLUMNS)
+    for p in points:
+        w.writerow([repr(float(v)) if isinstance(v, float) else v
+                    for v in (p[c] for c in LANDSCAPE_COLUMNS)])  # fmt: skip
+    return buf.getvalue()

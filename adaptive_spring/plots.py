@@ -523,3 +523,25 @@ def submit_landscape(worker: PlotWorker, points: list[dict], *, row: dict, out_d
     worker.submit(_draw_landscape_job, [dict(p) for p in points], dict(row), Path(out_dir),
                   name=name)  # fmt: skip
     return Path(out_dir) / name
+
+
+def _by_label(points: list[dict], rows: list[dict]) -> list[tuple[list[dict], dict]]:
+    """Landscape rows grouped by scenario, with each scenario's table row, in table order
+    (scenarios without landscape rows are left out)."""
+    groups: dict[str, list[dict]] = {}
+    for p in points:
+        groups.setdefault(str(p["label"]), []).append(p)
+    return [(groups[str(r["label"])], r) for r in rows if str(r["label"]) in groups]
+
+
+def draw_landscapes(points: list[dict], *, rows: list[dict], out_dir: Path) -> list[Path]:
+    """Draw ``fig_landscape_<label>.png`` of every scenario that has landscape rows
+    (``points``, any number of scenarios) with its table row from ``rows``."""
+    return [draw_landscape(p, row=r, out_dir=out_dir) for p, r in _by_label(points, rows)]
+
+
+def submit_landscapes(
+    worker: PlotWorker, points: list[dict], *, rows: list[dict], out_dir: Path
+) -> list[Path]:
+    """Queue ``draw_landscapes`` on a PlotWorker, one job per scenario."""
+    return [submit_landscape(worker, p, row=r, out_dir=out_dir) for p, r in _by_label(points, rows)]

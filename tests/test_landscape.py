@@ -86,3 +86,25 @@ def test_landscape_stops_when_asked(baseline):
     cancel.set()
     with pytest.raises(experiment.Interrupted):
         run_landscape(scenario, SpringGrid((1.0, 2.0), (0.0,)), nthread=2, cancel=cancel)
+
+
+def test_landscape_csv_round_trip_draws_the_same_figures(baseline, tmp_path):
+    import csv
+    import io
+
+    from adaptive_spring.landscape import landscape_csv
+
+    scenario, row = baseline
+    springs = SpringGrid((6.5, 7.5), (-2.5, -2.4))
+    stand = Stand()
+    on_own = run_landscape(scenario, springs, stands=[stand], label="baseline")
+    fresh = run_landscape(scenario, springs, nthread=2, label="baseline")
+    assert on_own.rows() == fresh.rows()  # the stand a sweep thread holds gives the same
+    text = landscape_csv(fresh.rows())
+    back = list(csv.DictReader(io.StringIO(text)))
+    assert [float(p["E"]) for p in back] == [p["E"] for p in fresh.rows()]
+    other = {**row, "label": "other"}
+    a = plots.draw_landscapes(fresh.rows(), rows=[row, other], out_dir=tmp_path / "a")
+    b = plots.draw_landscapes(back, rows=[row, other], out_dir=tmp_path / "b")
+    assert [p.name for p in a] == ["fig_landscape_baseline.png"]  # "other" has no landscape
+    assert a[0].read_bytes() == b[0].read_bytes()

@@ -186,3 +186,20 @@ def test_bad_plots_and_springs_are_one_line_errors(case, tmp_path, capsys, monke
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and err[0] == f"error: {msg}", err
     assert not (tmp_path / "o").exists()
+
+
+def test_maps_of_a_real_grid_sweep_are_the_same_from_table_csv(tmp_path):
+    from adaptive_spring.sweep import run_sweep
+
+    cfg = load_text(
+        "name: g\nbase: {duration: 3.76, warmup_min: 1.0}\n"
+        "grid: {m: [4.1, 8.1], T: [1.88, 3.76]}\nrefine: false\nplots: {map: [T, m]}\n"
+    )
+    rows = [o.row for o in run_sweep(cfg, nthread=2)]
+    assert all(r["status"] == "ok" for r in rows)
+    plots.grid_maps(cfg, rows, tmp_path / "run")
+    plots.grid_maps(cfg, _from_csv(rows), tmp_path / "stored")
+    assert _pngs(tmp_path / "run") == _pngs(tmp_path / "stored")
+    layout = plots.map_layout(rows, axes=cfg.map_axes)
+    k = plots.map_values(rows, layout, "k")[0, 0]
+    assert k[1, 0] == rows[2]["k"]  # m=8.1, T=1.88: the third scenario of the grid
