@@ -203,3 +203,11 @@ def test_maps_of_a_real_grid_sweep_are_the_same_from_table_csv(tmp_path):
     layout = plots.map_layout(rows, axes=cfg.map_axes)
     k = plots.map_values(rows, layout, "k")[0, 0]
     assert k[1, 0] == rows[2]["k"]  # m=8.1, T=1.88: the third scenario of the grid
+
+
+def test_the_example_config_maps_and_springs():
+    from adaptive_spring.config import load_config
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "design_map.yaml")
+    assert cfg.map_axes == ("T", "m") and cfg.springs.size == 30
+    assert len(cfg.scenarios) == 18 and cfg.base["A"] == 0.05
