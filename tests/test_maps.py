@@ -209,5 +209,5 @@ def test_the_example_config_maps_and_springs():
     from adaptive_spring.config import load_config
 
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "design_map.yaml")
-    assert cfg.map_axes == ("T", "m") and cfg.springs.size == 30
+    assert cfg.map_axes == ("T", "m") and cfg.springs.size == 35
     assert len(cfg.scenarios) == 18 and cfg.base["A"] == 0.05
