@@ -420,7 +420,9 @@ def draw_maps(
 ) -> list[Path]:
     """Draw every map (``MAP_FILES``) of table rows (dicts with ``sweep.TABLE_COLUMNS``,
     numbers or their table.csv strings) over ``axes`` (x, y) into ``out_dir``; ``base``:
-    see ``map_layout``. Returns the paths."""
+    see ``map_layout``. Returns the paths (none for no rows)."""
+    if not rows:
+        return []
     return [draw_map(name, rows, tuple(axes), base, Path(out_dir)) for name in MAP_FILES]
 
 
@@ -437,7 +439,7 @@ def submit_maps(
 ) -> list[Path]:
     """Queue ``grid_maps`` on a PlotWorker (one job per map); returns the paths they
     will have."""
-    if cfg.map_axes is None:
+    if cfg.map_axes is None or not rows:
         return []
     rows = [dict(r) for r in rows]
     for name in MAP_FILES:

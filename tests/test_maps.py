@@ -119,6 +119,7 @@ def test_grid_maps_follow_the_config(tmp_path):
     variants = load_text("name: v\nvariants: [{label: a}, {label: b, m: 8.1}]\n")
     assert variants.map_axes is None
     assert plots.grid_maps(variants, rows, tmp_path / "v") == []
+    assert plots.draw_maps([], axes=("T", "m"), out_dir=tmp_path / "v") == []
     assert not (tmp_path / "v").exists()
 
 
