@@ -60,16 +60,29 @@ def sweep(
     plots: Annotated[bool, typer.Option(help="write the PNG plots")] = True,
     threads: Annotated[int | None, typer.Option(help="simulation threads \\[all cores]")] = None,
     quiet: Annotated[bool, typer.Option(help="no progress lines")] = False,
+    fresh: Annotated[
+        bool, typer.Option(help="recompute every scenario, ignoring the stored rows")
+    ] = False,
+    logs: Annotated[
+        str | None,
+        typer.Option(help="per-scenario logs: all, failed or none \\[all up to 100 scenarios]"),
+    ] = None,
+    yes: Annotated[
+        bool, typer.Option("--yes", help="run a sweep of more than 100000 scenarios")
+    ] = False,
     *,
     scenario: dict,  # scenario fields given on the command line: they override the config
 ) -> None:
     """Run every scenario: baseline, closed-form fit, spring re-run, refinement, table.
 
-    Scenario options (--m, --T, --timestep, ...) override that field in every scenario."""
+    Scenario options (--m, --T, --timestep, ...) override that field in every scenario.
+    Each finished scenario is stored in <out>.store/ at once: a re-run computes only the
+    scenarios not stored yet (--fresh: all of them)."""
     # Fork the plot worker first, so matplotlib loads beside MuJoCo and the simulations.
     plotter = PlotWorker.start(preload="adaptive_spring.plots:warm_up") if plots else None
     try:
-        _sweep(config, out, check, rtol, threads, quiet, plotter, scenario)
+        _sweep(config, out, check, rtol, threads, quiet, plotter, scenario,
+               fresh=fresh, logs=logs, yes=yes)  # fmt: skip
     finally:
         if plotter is not None:
             plotter.close()
@@ -84,8 +97,11 @@ def _sweep(
     quiet: bool,
     plotter: PlotWorker | None,
     overrides: dict,
+    *,
+    fresh: bool,
+    logs: str | None,
+    yes: bool,
 ) -> None:
-    from adaptive_spring import plots as figures
     from adaptive_spring.config import load_config
     from adaptive_spring.io import ResultDir
     from adaptive_spring.report import check as check_table
@@ -96,43 +112,53 @@ def _sweep(
         table_md,
         write_results,
     )
-    from adaptive_spring.sweep import run_sweep
+    from adaptive_spring.store import Store
+    from adaptive_spring.sweep import LOGS_DEFAULT_LIMIT, log_policy, run_stored
 
     if not rtol >= 0:
         raise AspringError(f"--rtol must be >= 0, got {rtol}")
     if threads is not None and threads < 0:
         raise AspringError(f"--threads must be >= 0, got {threads}")
+    if logs is not None:
+        log_policy(logs, 0)  # a bad --logs is refused before the config is read
     t0 = time.perf_counter()
     cfg = load_config(config, overrides=overrides)
+    n = len(cfg.scenarios)
+    policy = log_policy(logs, n)
+    figures = plotter is not None and n <= LOGS_DEFAULT_LIMIT  # per-scenario panels
     # Everything that can be checked is checked before simulating.
     reference = read_table(check) if check is not None else None
     out_dir = out if out is not None else Path("results") / cfg.name
     with ResultDir(out_dir, owned=is_result_file) as stage:
-
-        def draw_early(outcomes: list) -> None:  # the torque-angle figure needs no refined runs
-            if plotter is not None:
-                figures.submit(plotter, outcomes, stage.path, figures=("fig_torque_angle.png",))
-
+        store = Store(stage.dest)
         try:
-            outcomes = run_sweep(
-                cfg, progress=None if quiet else _err, nthread=threads, on_spring_runs=draw_early
-            )
+            done = run_stored(
+                cfg, store, fresh=fresh, spool="all" if figures else policy, yes=yes,
+                progress=None if quiet else _err, nthread=threads,
+                tty=not quiet and sys.stderr.isatty(),
+            )  # fmt: skip
+            if not quiet and done.reused:
+                _err(f"reused {done.reused} stored scenario(s), computed {done.computed}")
+            info = {"folder": str(store.dir), "reused": done.reused, "computed": done.computed}
             written = write_results(
-                cfg, outcomes, stage.path, wall_s=time.perf_counter() - t0, plotter=plotter
-            )
+                cfg, done.rows, done.keys, store, stage.path, logs=policy, figures=figures,
+                wall_s=time.perf_counter() - t0, store_info=info, plotter=plotter,
+            )  # fmt: skip
         except BaseException:
             if plotter is not None:  # stop drawing before the staging folder goes
                 plotter.close()
             raise
+        finally:
+            store.close()
         stage.commit()
     written = [out_dir / p.relative_to(stage.path) for p in written]
-    rows = [o.row for o in outcomes]
+    rows = done.rows
     typer.echo(table_md(rows), nl=False)
     if not quiet:
         _err(f"wrote {len(written)} files to {out_dir}/")
-    failed = [o for o in outcomes if o.status != "ok"]
-    for o in failed:
-        _err(f"row {o.label} failed: {o.reason}")
+    failed = [r for r in rows if r["status"] != "ok"]
+    for r in failed:
+        _err(f"row {r['label']} failed: {r['reason']}")
     if reference is not None:
         drift = check_table(rows, reference, rtol=rtol)
         if drift:

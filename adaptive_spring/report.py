@@ -11,8 +11,13 @@ of an existing folder belong to the results, the others are carried over).
 - ``fig_torque_angle.png`` (the paper's Fig. 2: knee torque against knee angle with
   and without the spring), ``fig_torque_cycle.png`` (torque over one cycle),
   ``fig_energy.png`` (energy bars).
+- ``results.parquet``: the rows of ``table.csv``, typed (label/status/reason strings,
+  n_cycles and window indices int64, the rest float64).
 - ``metadata.json``: config and its hash, package versions, git commit, model hash,
-  conventions, timing.
+  conventions, timing, and ``store`` (its folder, scenarios reused and computed).
+
+Every file is written from the sweep's store (``store``), not from runs held in
+memory: the logs are the spooled ones, linked in.
 """
 
 from __future__ import annotations
@@ -31,14 +36,17 @@ from adaptive_spring import plots
 from adaptive_spring.config import SweepConfig
 from adaptive_spring.errors import AspringError, InputError, clip
 from adaptive_spring.experiment import LOG_COLUMNS, RunResult, conventions
-from adaptive_spring.io import atomic_write, read_text
+from adaptive_spring.io import _link_or_copy, atomic_write, read_text
 from adaptive_spring.model import model_hash, model_path
 from adaptive_spring.plotworker import PlotWorker
-from adaptive_spring.sweep import TABLE_COLUMNS, ScenarioOutcome
+from adaptive_spring.store import Store
+from adaptive_spring.sweep import TABLE_COLUMNS
 
 CHECK_COLUMNS = ("ratio", "k", "alpha0")
 KEY_COLUMNS = ("m", "T", "A", "h0")
-RESULT_FILES = ("table.csv", "table.md", "table.tex", "metadata.json", "logs")
+RESULT_FILES = (
+    "table.csv", "table.md", "table.tex", "metadata.json", "results.parquet", "logs",
+)  # fmt: skip
 
 
 def is_result_file(name: str) -> bool:
@@ -149,8 +157,8 @@ def versions() -> dict:
     return out
 
 
-def metadata(cfg: SweepConfig, outcomes: list[ScenarioOutcome], *, wall_s: float) -> dict:
-    first = outcomes[0].baseline.scenario
+def metadata(cfg: SweepConfig, *, wall_s: float, store: dict) -> dict:
+    first = cfg.scenarios[0]
     return {
         "name": cfg.name,
         "config_file": cfg.source,
@@ -162,59 +170,122 @@ def metadata(cfg: SweepConfig, outcomes: list[ScenarioOutcome], *, wall_s: float
         "model_sha256": model_hash(),
         "conventions": conventions(first),
         "scenarios": [
-            {
-                "label": o.label,
-                **o.baseline.scenario.to_dict(),
-                "warmup_s": o.baseline.scenario.warmup,
-            }
-            for o in outcomes
+            {"label": label, **s.to_dict(), "warmup_s": s.warmup}
+            for label, s in zip(cfg.labels, cfg.scenarios, strict=True)
         ],
         "refine": cfg.refine,
         "wall_s": wall_s,
+        "store": store,
         "command": sys.argv,
     }
 
 
+INT_COLUMNS = ("n_cycles", "window_start", "window_end")
+STR_COLUMNS = ("label", "status", "reason")
+
+
+def parquet_bytes(rows: list[dict]) -> bytes:
+    """``results.parquet``: the rows of table.csv, typed (strings, int64, float64)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    def typ(c: str) -> pa.DataType:
+        return pa.string() if c in STR_COLUMNS else pa.int64() if c in INT_COLUMNS else pa.float64()
+
+    table = pa.table(
+        {c: pa.array([r[c] for r in rows], type=typ(c)) for c in TABLE_COLUMNS}
+    )
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return sink.getvalue().to_pybytes()
+
+
+def _spooled_run(path: Path, row: dict) -> dict | None:
+    """Windowed t/alpha/tau_motor of one spooled log, or None if it is missing or failed."""
+    summary = path.with_suffix(".json")
+    if not (path.is_file() and summary.is_file()):
+        return None
+    if json.loads(summary.read_text()).get("status") != "ok":
+        return None
+    header = path.open().readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    s, e = int(row["window_start"]), int(row["window_end"])
+    return {c: data[s:e, header.index(c)] for c in ("t", "alpha", "tau_motor")}
+
+
+def stored_cases(cfg: SweepConfig, rows: list[dict], keys: list[str], store: Store) -> list:
+    """The figures' ``plots.PlotCase`` of every scenario, from the stored rows and logs."""
+    cases = []
+    for s, row, key in zip(cfg.scenarios, rows, keys, strict=True):
+        runs = {}
+        for kind in ("baseline", "spring", "refined"):
+            run = _spooled_run(store.log_path(key, kind), row)
+            if run is not None:
+                runs[kind] = run
+        fit = None if math.isnan(row["k"]) else (row["k"], row["alpha0"])
+        cases.append(
+            plots.PlotCase(
+                label=row["label"],
+                title=f"{row['label']}: m={s.m:g} T={s.T:g} A={s.A:g} h0={s.h0:g}",
+                period_samples=round(s.T * s.control_rate), runs=runs, fit=fit, row=dict(row),
+            )
+        )  # fmt: skip
+    return cases
+
+
 def write_results(
-    cfg: SweepConfig, outcomes: list[ScenarioOutcome], out_dir: Path, *, wall_s: float,
+    cfg: SweepConfig, rows: list[dict], keys: list[str], store: Store, out_dir: Path, *,
+    logs: str, figures: bool, wall_s: float, store_info: dict,
     plotter: PlotWorker | None = None,
 ) -> list[Path]:  # fmt: skip
     """Write every result file into ``out_dir`` (a ``ResultDir`` staging folder, in the
-    CLI); returns their paths. ``plotter`` (a started ``PlotWorker``) draws the PNGs
-    while this process writes the rest."""
+    CLI) from the stored rows (``rows[i]`` is scenario ``i``, key ``keys[i]``); returns
+    their paths. ``logs`` ("all", "failed", "none") picks the scenarios whose spooled
+    logs are linked into ``logs/``. ``figures`` and ``plotter`` (a started
+    ``PlotWorker``): draw the PNGs from the spooled logs while this process writes the
+    rest."""
     out_dir = Path(out_dir)
-    rows = [o.row for o in outcomes]
     written = []
-    logs = out_dir / "logs"
-    for o in outcomes:
-        for kind in ("baseline", "spring", "refined"):
-            run = o.baseline if kind == "baseline" else getattr(o, kind)
-            if run is not None:
-                path = logs / f"{o.label}_{kind}.csv"
-                write_run(run, path)
-                written.append(path)
-    figures = []
-    if plotter is not None:
-        figures = [out_dir / f for f in plots.FIGURE_FILES if f in plotter.names]
-        rest = tuple(f for f in plots.FIGURE_FILES if f not in plotter.names)
-        figures += plots.submit(plotter, outcomes, out_dir, figures=rest)
+    if logs != "none":
+        for row, key in zip(rows, keys, strict=True):
+            if logs == "failed" and row["status"] == "ok":
+                continue
+            for kind in ("baseline", "spring", "refined"):
+                src = store.log_path(key, kind)
+                if src.is_file():
+                    path = out_dir / "logs" / f"{row['label']}_{kind}.csv"
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    pairs = ((src, path), (src.with_suffix(".json"), path.with_suffix(".json")))
+                    for a, b in pairs:
+                        if b.exists():  # a label listed twice: its logs are the same run
+                            b.unlink()
+                        _link_or_copy(a, b)
+                    written.append(path)
+    pngs = []
+    if plotter is not None and figures:
+        cases = stored_cases(cfg, rows, keys, store)
+        for name in plots.FIGURE_FILES:
+            plotter.submit(plots.draw, name, cases, out_dir, name=name)
+            pngs.append(out_dir / name)
     caption = (
-        f"aspring sweep {cfg.name}: Joule energy (K = {outcomes[0].baseline.scenario.K}) over "
+        f"aspring sweep {cfg.name}: Joule energy (K = {cfg.scenarios[0].K}) over "
         "whole cycles of a 10 s log at 100 Hz, MuJoCo twin."
     )
-    for name, text in (
+    meta = metadata(cfg, wall_s=wall_s, store=store_info)
+    for name, data in (
         ("table.md", table_md(rows)),
         ("table.tex", table_tex(rows, caption=caption)),
-        ("metadata.json", json.dumps(metadata(cfg, outcomes, wall_s=wall_s), indent=2) + "\n"),
+        ("metadata.json", json.dumps(meta, indent=2) + "\n"),
+        ("results.parquet", parquet_bytes(rows)),
         ("table.csv", table_csv(rows)),
     ):
-        if name == "table.csv" and plotter is not None:
+        if name == "table.csv" and plotter is not None and figures:
             try:
                 plotter.wait()
             except RuntimeError as e:
                 raise AspringError(str(e)) from None
-            written += figures
-        atomic_write(out_dir / name, text)
+            written += pngs
+        atomic_write(out_dir / name, data)
         written.append(out_dir / name)
     return written
 

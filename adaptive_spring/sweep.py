@@ -12,8 +12,11 @@ Per scenario, on one compiled model whose mass and spring change at run time:
    joint needed in the re-run (motor + spring) on the re-run's angles, and re-run the
    refined spring: ``k_refined``, ``alpha0_refined``, ``Ea_refined``.
 
-Scenarios run in parallel threads, one per core, each scenario in turn on its own
-compiled model (``mujoco.rollout`` releases the GIL while it steps).
+Scenarios run in parallel threads, one per core, each scenario (both stages) in turn
+on one of the threads' compiled models (``mujoco.rollout`` releases the GIL while it
+steps). ``drive`` hands each finished scenario to the calling thread at once and keeps
+no more than ``2 * threads`` scenarios queued or running, so memory is bounded by the
+experiments in flight whatever the grid.
 
 Interruption: a KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one by the CLI)
 while the sweep waits for its threads cancels every queued scenario and stops the
@@ -25,17 +28,19 @@ from __future__ import annotations
 
 import os
 import queue
+import sys
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from dataclasses import dataclass, field, replace
 
 from adaptive_spring.config import SweepConfig
-from adaptive_spring.errors import AspringError
+from adaptive_spring.errors import AspringError, clip
 from adaptive_spring.experiment import Job, RunResult, Scenario, run_batch
 from adaptive_spring.fit import SpringFit, fit_spring
 from adaptive_spring.model import Stand
+from adaptive_spring.store import Store, key_context, scenario_key
 
 TABLE_COLUMNS = (
     "label", "m", "T", "A", "h0", "E0", "Ea", "k", "alpha0", "ratio", "P0", "Pa", "ratio_pred",
@@ -127,25 +132,70 @@ def refine_stage(
     return o
 
 
-def run_sweep(
+LINE_LIMIT = 100  # above this many scenarios, periodic progress lines replace per-scenario ones
+
+
+class Progress:
+    """Progress of the scenarios computed in this run, on stderr (``say``).
+
+    A terminal gets one bar redrawn in place (done/total, rate, ETA); anything else gets a
+    plain line at most every ``every_s`` seconds. Called by the driver thread only."""
+
+    def __init__(self, total: int, say: Callable[[str], None], *, tty: bool,
+                 every_s: float = 5.0) -> None:  # fmt: skip
+        self.total, self.say, self.tty, self.every_s = total, say, tty, every_s
+        self.done = 0
+        self.t0 = time.perf_counter()
+        self.last = self.t0
+
+    def line(self) -> str:
+        el = time.perf_counter() - self.t0
+        rate = self.done / el if el > 0 else 0.0
+        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+        return (f"{self.done}/{self.total} scenarios ({100 * self.done / max(self.total, 1):.0f}%)"
+                f", {rate:.2f}/s, elapsed {el:.0f} s, ETA {eta:.0f} s")  # fmt: skip
+
+    def step(self, n: int = 1) -> None:
+        self.done += n
+        now = time.perf_counter()
+        if self.tty:
+            width = 30
+            fill = round(width * self.done / max(self.total, 1))
+            sys.stderr.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {self.line()}  ")
+            if self.done >= self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+        elif now - self.last >= self.every_s or self.done >= self.total:
+            self.last = now
+            self.say(f"progress: {self.line()}")
+
+
+def drive(
     cfg: SweepConfig,
+    indices: list[int],
+    on_outcome: Callable[[int, ScenarioOutcome], None],
     *,
     progress: Callable[[str], None] | None = None,
     nthread: int | None = None,
-    on_spring_runs: Callable[[list[ScenarioOutcome]], None] | None = None,
-) -> list[ScenarioOutcome]:
-    """Run every scenario of a sweep, ``nthread`` scenarios at a time (default: one per
-    core; MuJoCo releases the GIL while it steps).
+    tty: bool = False,
+    finish: Callable[[int, ScenarioOutcome], None] | None = None,
+) -> float:
+    """Run the scenarios ``cfg.scenarios[i]`` for ``i`` in ``indices``, ``nthread`` at a
+    time (default: one per core; MuJoCo releases the GIL while it steps), each with
+    both its stages on one of ``nthread`` compiled models.
 
-    Two stages, each over all scenarios: baseline, fit and spring re-run; then (with
-    ``cfg.refine``) the refinement. ``on_spring_runs(outcomes)`` is called between the
-    two (the sweep uses it to start drawing). Failed scenarios get status "failed" and
-    a reason; the sweep goes on. Results are in config order.
+    ``finish(i, outcome)`` runs in the worker thread right after the scenario (e.g. to
+    write its logs); ``on_outcome(i, outcome)`` runs in the calling (driver) thread as
+    each scenario finishes, in completion order. At most ``2 * nthread`` scenarios are
+    queued or running at any time and nothing is kept here once ``on_outcome`` has
+    returned, so memory does not grow with the grid. Failed scenarios get status
+    "failed" and a reason; the sweep goes on. Returns the wall time, s.
     """
     say = progress or (lambda _msg: None)
     nthread = max(1, (os.cpu_count() or 1) if not nthread else nthread)
     n = len(cfg.scenarios)
-    workers = min(nthread, n)
+    todo = len(indices)
+    workers = max(1, min(nthread, todo))
     stands: queue.SimpleQueue[Stand] = queue.SimpleQueue()
     for _ in range(workers):
         stands.put(Stand())
@@ -153,15 +203,13 @@ def run_sweep(
     cancel = threading.Event()
     t0 = time.perf_counter()
     done = {"spring": 0, "refined": 0}
+    per_line = n <= LINE_LIMIT
 
-    def on_stand(stage: str, fn: Callable[[Stand], ScenarioOutcome]) -> ScenarioOutcome:
-        stand = stands.get()
-        try:
-            o = fn(stand)
-        finally:
-            stands.put(stand)
+    def report(stage: str, o: ScenarioOutcome) -> None:
         with lock:
             done[stage] += 1
+            if not (per_line or done[stage] == 1):
+                return
             r = o.row
             ratio = r["ratio"] if stage == "spring" else r["ratio_refined"]
             k = r["k"] if stage == "spring" else r["k_refined"]
@@ -170,37 +218,68 @@ def run_sweep(
                 f"[{stage} {done[stage]}/{n}] {o.label}: k={k:.3f} alpha0={a0:.3f} "
                 f"ratio={100 * ratio:.3f}% ({o.status}) {time.perf_counter() - t0:.1f} s"
             )
+
+    def task(i: int) -> ScenarioOutcome:
+        stand = stands.get()
+        try:
+            o = spring_stage(stand, cfg.scenarios[i], cfg.labels[i], cancel=cancel)
+            report("spring", o)
+            if cfg.refine:
+                o = refine_stage(stand, o, cancel=cancel)
+                report("refined", o)
+        finally:
+            stands.put(stand)
+        if finish is not None:
+            finish(i, o)
         return o
 
     say(f"sweep {cfg.name}: {n} scenarios on {workers} thread(s)")
+    bar = Progress(todo, say, tty=tty)
     pool = ThreadPoolExecutor(max_workers=workers)
+    pending: dict = {}
+    it = iter(indices)
     try:
-        outcomes = list(
-            pool.map(
-                lambda i: on_stand(
-                    "spring",
-                    lambda st: spring_stage(st, cfg.scenarios[i], cfg.labels[i], cancel=cancel),
-                ),
-                range(n),
-            )
-        )
-        if on_spring_runs is not None:
-            on_spring_runs(outcomes)
-        if cfg.refine:
-            outcomes = list(
-                pool.map(
-                    lambda o: on_stand("refined", lambda st: refine_stage(st, o, cancel=cancel)),
-                    outcomes,
-                )
-            )
+        while True:
+            while len(pending) < 2 * workers:
+                i = next(it, None)
+                if i is None:
+                    break
+                pending[pool.submit(task, i)] = i
+            if not pending:
+                break
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                i = pending.pop(fut)
+                on_outcome(i, fut.result())
+                if not per_line or tty:
+                    bar.step()
     except BaseException:
         # Without this, the pool's exit would run every queued scenario first.
         cancel.set()
         pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown()
-    say(f"done: {n} scenarios in {time.perf_counter() - t0:.2f} s")
-    return outcomes
+    wall = time.perf_counter() - t0
+    say(f"done: {todo} scenarios in {wall:.2f} s")
+    return wall
+
+
+def run_sweep(
+    cfg: SweepConfig,
+    *,
+    progress: Callable[[str], None] | None = None,
+    nthread: int | None = None,
+) -> list[ScenarioOutcome]:
+    """Run every scenario of a sweep in memory (``drive`` over all of them) and return
+    the outcomes, logs included, in config order. For library use on small sweeps; the
+    CLI stores rows as they finish instead (``store``)."""
+    out: list[ScenarioOutcome | None] = [None] * len(cfg.scenarios)
+
+    def keep(i: int, o: ScenarioOutcome) -> None:
+        out[i] = o
+
+    drive(cfg, list(range(len(cfg.scenarios))), keep, progress=progress, nthread=nthread)
+    return out  # type: ignore[return-value]
 
 
 def table_row(o: ScenarioOutcome) -> dict:
@@ -231,3 +310,124 @@ def table_row(o: ScenarioOutcome) -> dict:
             Ea_refined=o.refined.E, Pa_refined=o.refined.P, ratio_refined=_ratio(o.refined.E, b.E)
         )
     return row
+
+
+# -- stored sweeps: resumable, content-addressed ---------------------------------------
+REFUSE_ABOVE = 100_000  # scenarios: a larger sweep needs --yes
+LOGS_DEFAULT_LIMIT = 100  # scenarios: above this, per-scenario logs only with --logs all
+LOG_POLICIES = ("all", "failed", "none")
+
+
+def log_policy(logs: str | None, n: int) -> str:
+    """The ``--logs`` policy: "all", "failed" or "none"; the default is "all" for sweeps of
+    up to ``LOGS_DEFAULT_LIMIT`` scenarios and "none" above."""
+    if logs is None:
+        return "all" if n <= LOGS_DEFAULT_LIMIT else "none"
+    if logs not in LOG_POLICIES:
+        raise AspringError(f"--logs must be one of {', '.join(LOG_POLICIES)}, got {clip(logs)}")
+    return logs
+
+
+def physics_steps(s: Scenario) -> int:
+    """Physics steps of one run of ``s`` (warm-up and log)."""
+    return round((s.warmup + s.duration) * s.control_rate) * s.steps_per_tick
+
+
+def calibrate(scenario: Scenario) -> float:
+    """Physics steps per second of one thread on this machine, from a run of about one
+    simulated second of ``scenario``'s model and timestep."""
+    short = replace(scenario, duration=max(scenario.T, min(scenario.duration, 1.0)),
+                    warmup_min=0.0)  # fmt: skip
+    t = time.perf_counter()
+    run_batch([Job(Stand(), short)])
+    wall = time.perf_counter() - t
+    return physics_steps(short) / wall if wall > 0 else float("inf")
+
+
+@dataclass
+class StoredSweep:
+    """What ``run_stored`` did: ``rows[i]`` and ``keys[i]`` belong to ``cfg.scenarios[i]``
+    (``rows[i]["label"]`` is the config's label); ``reused`` and ``computed`` count
+    distinct keys."""
+
+    rows: list[dict]
+    keys: list[str]
+    reused: int
+    computed: int
+    wall_s: float
+
+
+def run_stored(
+    cfg: SweepConfig,
+    store: Store,
+    *,
+    fresh: bool = False,
+    spool: str = "all",
+    yes: bool = False,
+    progress: Callable[[str], None] | None = None,
+    nthread: int | None = None,
+    tty: bool = False,
+) -> StoredSweep:
+    """Run the scenarios of ``cfg`` whose key the store lacks (all of them with
+    ``fresh``), store each row as it finishes (only this thread writes the store), and
+    return every row from the store.
+
+    ``spool`` ("all", "failed", "none"): whose logs are kept in the store's log folder
+    (a stored row whose logs are needed but missing is computed again). A key listed
+    twice is computed once. Before starting, says the number of scenarios and simulated
+    seconds, how many are stored, and an estimated wall time (``calibrate``); above
+    ``REFUSE_ABOVE`` scenarios it refuses without ``yes``.
+    """
+    from adaptive_spring.report import write_run
+
+    say = progress or (lambda _msg: None)
+    n = len(cfg.scenarios)
+    if n > REFUSE_ABOVE and not yes:
+        raise AspringError(
+            f"{n} scenarios is more than {REFUSE_ABOVE}: add --yes to run a sweep this large"
+        )
+    ctx = key_context(refine=cfg.refine)
+    keys = [scenario_key(s, ctx) for s in cfg.scenarios]
+    first: dict[str, int] = {}
+    for i, k in enumerate(keys):
+        first.setdefault(k, i)
+    stored = set() if fresh else store.keys()
+
+    def reusable(k: str) -> bool:
+        return k in stored and (spool != "all" or store.log_path(k, "baseline").is_file())
+
+    todo = [i for k, i in first.items() if not reusable(k)]
+    reused = len(first) - len(todo)
+    runs = 3 if cfg.refine else 2
+    sim_s = sum(runs * (s.warmup + s.duration) for s in cfg.scenarios)
+    workers = max(1, min((os.cpu_count() or 1) if not nthread else nthread, max(len(todo), 1)))
+    estimate = ""
+    if todo:
+        rate = calibrate(cfg.scenarios[todo[0]])
+        steps = sum(runs * physics_steps(cfg.scenarios[i]) for i in todo)
+        estimate = f", estimated {steps / rate / workers:.3g} s on {workers} thread(s)"
+    say(
+        f"plan: {n} scenarios ({len(first)} distinct), {sim_s:.4g} simulated s; "
+        f"{reused} already stored (reused), {len(todo)} to compute{estimate}"
+    )
+
+    def finish(i: int, o: ScenarioOutcome) -> None:  # worker thread: spool the logs
+        if spool == "none" or (spool == "failed" and o.status == "ok"):
+            return
+        key = keys[i]
+        for kind in ("baseline", "spring", "refined"):
+            run = getattr(o, kind)
+            if run is not None:
+                write_run(run, store.log_path(key, kind))
+
+    def keep(i: int, o: ScenarioOutcome) -> None:  # driver thread: the only writer
+        store.put(keys[i], o.row)
+
+    wall = 0.0
+    if todo:
+        wall = drive(cfg, todo, keep, progress=progress, nthread=nthread, tty=tty, finish=finish)
+    got = store.get_many(first)
+    rows = []
+    for label, k in zip(cfg.labels, keys, strict=True):
+        rows.append({**got[k], "label": label})
+    return StoredSweep(rows=rows, keys=keys, reused=reused, computed=len(todo), wall_s=wall)

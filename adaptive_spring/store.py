@@ -1,0 +1,136 @@
+"""The crash-safe store of a sweep: one row per finished scenario, keyed by content.
+
+Where: ``<out>.store/`` (``store_dir``), beside the results folder ``<out>``, never
+inside it: ``rows.sqlite`` (SQLite in WAL mode) and
+``logs/<key>_{baseline,spring,refined}.{csv,json}`` (the spooled per-scenario logs,
+linked into ``<out>/logs/`` when the results are published). The results folder is
+swapped in whole by ``io.ResultDir``; keeping the store outside it means an
+interrupted sweep leaves ``<out>/`` exactly as it was (the store is the only thing
+that changed), and no open WAL database is ever linked or moved by the swap. The
+store is created at the first finished scenario, so a sweep stopped before that
+leaves nothing behind.
+
+Key (``scenario_key``): SHA-256 of the canonical JSON of every input that changes a
+scenario's row: all scenario fields (``Scenario.to_dict``: motion, mass, numerics),
+the spring stages (``refine``), the model file's SHA-256, the versions of aspring and
+mujoco, and ``STORE_FORMAT``. The label is not part of it (the table's label comes
+from the config), so a scenario listed twice is computed once.
+
+Writes: only the sweep's driver thread writes, one transaction per finished scenario
+(``INSERT OR REPLACE`` on the primary key: never a duplicate row). WAL with
+``synchronous=NORMAL`` keeps every committed row across a ``kill -9`` of the process
+(a power loss may lose the last transactions, never corrupt the file).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sqlite3
+from collections.abc import Iterable
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import mujoco
+
+from adaptive_spring.errors import InputError
+from adaptive_spring.model import model_hash
+from adaptive_spring.scenario import Scenario
+
+STORE_FORMAT = 1  # bump when a row's meaning changes
+
+
+def _aspring_version() -> str:
+    try:
+        return version("aspring")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def key_context(*, refine: bool) -> dict:
+    """The inputs shared by every scenario of a sweep (part of each key)."""
+    return {
+        "format": STORE_FORMAT,
+        "refine": bool(refine),
+        "model_sha256": model_hash(),
+        "aspring": _aspring_version(),
+        "mujoco": mujoco.__version__,
+    }
+
+
+def scenario_key(scenario: Scenario, context: dict) -> str:
+    """The content key (64 hex digits) of one scenario under ``context``."""
+    doc = {"scenario": scenario.to_dict(), **context}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+def store_dir(out_dir: Path) -> Path:
+    """The store of the results folder ``out_dir``: ``<out_dir>.store`` beside it."""
+    out_dir = Path(out_dir).absolute()
+    return out_dir.parent / f"{out_dir.name}.store"
+
+
+class Store:
+    """The rows of one results folder's store (see the module docstring)."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.dir = store_dir(out_dir)
+        self.logs = self.dir / "logs"
+        self.path = self.dir / "rows.sqlite"
+        self.db: sqlite3.Connection | None = None
+        if self.dir.exists() and not self.dir.is_dir():
+            raise InputError(f"{self.dir}: the sweep's store is not a folder")
+        if self.path.exists():
+            self._open()
+
+    def _open(self) -> sqlite3.Connection:
+        if self.db is None:
+            try:
+                self.logs.mkdir(parents=True, exist_ok=True)
+                db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+                db.execute("PRAGMA journal_mode=WAL")
+                db.execute("PRAGMA synchronous=NORMAL")
+                db.execute(
+                    "CREATE TABLE IF NOT EXISTS rows (key TEXT PRIMARY KEY, row TEXT NOT NULL)"
+                )
+            except (OSError, sqlite3.Error) as e:
+                raise InputError(f"{self.dir}: cannot open the sweep's store: {e}") from None
+            self.db = db
+        return self.db
+
+    def keys(self) -> set[str]:
+        if self.db is None:
+            return set()
+        return {k for (k,) in self.db.execute("SELECT key FROM rows")}
+
+    def put(self, key: str, row: dict) -> None:
+        """Store one finished scenario's row (one transaction; replaces the key's row)."""
+        self._open().execute(
+            "INSERT OR REPLACE INTO rows (key, row) VALUES (?, ?)", (key, json.dumps(row))
+        )
+
+    def get_many(self, keys: Iterable[str]) -> dict[str, dict]:
+        out: dict[str, dict] = {}
+        if self.db is None:
+            return out
+        keys = list(keys)
+        for i in range(0, len(keys), 500):
+            part = keys[i : i + 500]
+            marks = ",".join("?" * len(part))
+            sql = f"SELECT key, row FROM rows WHERE key IN ({marks})"
+            for k, text in self.db.execute(sql, part):
+                out[k] = json.loads(text)
+        return out
+
+    def count(self) -> int:
+        if self.db is None:
+            return 0
+        return self.db.execute("SELECT COUNT(*) FROM rows").fetchone()[0]
+
+    def log_path(self, key: str, kind: str) -> Path:
+        return self.logs / f"{key}_{kind}.csv"
+
+    def close(self) -> None:
+        if self.db is not None:
+            self.db.close()
+            self.db = None
