@@ -61,7 +61,7 @@ __all__ = ["Grid", "ScenarioOverrides", "SweepConfig", "load_config", "parse_con
 
 MAX_DEPTH = 32  # nesting of the YAML document
 MAX_EXPANDED = 1_000_000  # nodes + scalar characters after alias expansion
-MAX_SCENARIOS = 10_000  # scenarios in one sweep
+MAX_SCENARIOS = 1_000_000  # scenarios in one sweep (above 10^5 the sweep also asks for --yes)
 NAME_RULE = (
     "must be a plain file name: letters, digits, '_', '.' and '-', not starting with '.' or '-'"
 )
