@@ -251,7 +251,7 @@ def drive(
             for fut in finished:
                 i = pending.pop(fut)
                 on_outcome(i, fut.result())
-                if not per_line or tty:
+                if not per_line:  # small sweeps have a line per scenario instead
                     bar.step()
     except BaseException:
         # Without this, the pool's exit would run every queued scenario first.
