@@ -206,3 +206,19 @@ def test_more_than_the_refusal_limit_needs_yes(tmp_path, monkeypatch):
     with pytest.raises(AspringError, match="more than 2: add --yes"):
         sweep.run_stored(load_config(cfg), Store(tmp_path / "o"))
     assert not (tmp_path / "o.store").exists()
+
+
+def test_large_sweep_plans_prints_periodic_progress_and_writes_no_logs(tmp_path):
+    cfg = tmp_path / "big.yaml"
+    masses = ", ".join(f"{3 + 0.01 * i:.2f}" for i in range(101))
+    cfg.write_text(f"name: big\nbase: {{duration: 1.0, warmup_min: 0.1, T: 1.0}}\n"
+                   f"grid: {{m: [{masses}]}}\n")  # fmt: skip
+    out = tmp_path / "o"
+    p = cli(str(cfg), "--out", str(out), "--no-plots")
+    assert p.returncode == 0, p.stderr[-2000:]
+    plan = [x for x in p.stderr.splitlines() if x.startswith("plan:")]
+    assert len(plan) == 1 and "101 scenarios" in plan[0] and "estimated" in plan[0], plan
+    assert "progress: 101/101 scenarios (100%)" in p.stderr  # stderr is a pipe here
+    assert "[spring 2/101]" not in p.stderr  # no line per scenario above 100
+    assert not (out / "logs").exists()  # no per-scenario logs above 100 by default
+    assert len(table(out)) == 101
