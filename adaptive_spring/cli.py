@@ -111,6 +111,7 @@ def _sweep(
         read_table,
         table_md,
         write_results,
+        write_run,
     )
     from adaptive_spring.store import Store
     from adaptive_spring.sweep import LOGS_DEFAULT_LIMIT, log_policy, run_stored
@@ -133,7 +134,8 @@ def _sweep(
         store = Store(stage.dest)
         try:
             done = run_stored(
-                cfg, store, fresh=fresh, spool="all" if figures else policy, yes=yes,
+                cfg, store, fresh=fresh, spool="all" if figures else policy, write_log=write_run,
+                yes=yes,
                 progress=None if quiet else _err, nthread=threads,
                 tty=not quiet and sys.stderr.isatty(),
             )  # fmt: skip

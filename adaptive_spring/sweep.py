@@ -34,6 +34,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 from adaptive_spring.config import SweepConfig
 from adaptive_spring.errors import AspringError, clip
@@ -363,6 +364,7 @@ def run_stored(
     *,
     fresh: bool = False,
     spool: str = "all",
+    write_log: Callable[[RunResult, Path], None] | None = None,
     yes: bool = False,
     progress: Callable[[str], None] | None = None,
     nthread: int | None = None,
@@ -372,14 +374,14 @@ def run_stored(
     ``fresh``), store each row as it finishes (only this thread writes the store), and
     return every row from the store.
 
-    ``spool`` ("all", "failed", "none"): whose logs are kept in the store's log folder
-    (a stored row whose logs are needed but missing is computed again). A key listed
+    ``spool`` ("all", "failed", "none"): whose logs ``write_log(run, path)`` (in the
+    worker thread; ``report.write_run`` in the CLI) keeps in the store's log folder (a
+    stored row whose logs are needed but missing is computed again). Without
+    ``write_log`` no logs are kept. A key listed
     twice is computed once. Before starting, says the number of scenarios and simulated
     seconds, how many are stored, and an estimated wall time (``calibrate``); above
     ``REFUSE_ABOVE`` scenarios it refuses without ``yes``.
     """
-    from adaptive_spring.report import write_run
-
     say = progress or (lambda _msg: None)
     n = len(cfg.scenarios)
     if n > REFUSE_ABOVE and not yes:
@@ -394,7 +396,8 @@ def run_stored(
     stored = set() if fresh else store.keys()
 
     def reusable(k: str) -> bool:
-        return k in stored and (spool != "all" or store.log_path(k, "baseline").is_file())
+        wants = spool == "all" and write_log is not None
+        return k in stored and (not wants or store.log_path(k, "baseline").is_file())
 
     todo = [i for k, i in first.items() if not reusable(k)]
     reused = len(first) - len(todo)
@@ -412,13 +415,13 @@ def run_stored(
     )
 
     def finish(i: int, o: ScenarioOutcome) -> None:  # worker thread: spool the logs
-        if spool == "none" or (spool == "failed" and o.status == "ok"):
+        if write_log is None or spool == "none" or (spool == "failed" and o.status == "ok"):
             return
         key = keys[i]
         for kind in ("baseline", "spring", "refined"):
             run = getattr(o, kind)
             if run is not None:
-                write_run(run, store.log_path(key, kind))
+                write_log(run, store.log_path(key, kind))
 
     def keep(i: int, o: ScenarioOutcome) -> None:  # driver thread: the only writer
         store.put(keys[i], o.row)

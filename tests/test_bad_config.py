@@ -60,11 +60,11 @@ CONFIG_TEXT = {
     "long key": ("name: x\nbase: {" + "m" * 5000 + ": 1}\n", "error"),
     "huge grid": (
         "name: x\ngrid: {m: ["
-        + ", ".join(["4.1"] * 200)
+        + ", ".join(["4.1"] * 1001)
         + "], T: ["
-        + ", ".join(["1.88"] * 200)
+        + ", ".join(["1.88"] * 1000)
         + "]}\n",
-        "40000 scenarios",
+        "1001000 scenarios",
     ),  # fmt: skip
     # names that would leave or hit the output folder
     "name ..": ("name: ..\n", "name: must be a plain file name"),
