@@ -335,12 +335,16 @@ def physics_steps(s: Scenario) -> int:
 
 
 def calibrate(scenario: Scenario) -> float:
-    """Physics steps per second of one thread on this machine, from a run of about one
-    simulated second of ``scenario``'s model and timestep."""
+    """Physics steps per second of one thread on this machine, from a run of one or two
+    periods of ``scenario``'s model (at its timestep, or at a tenth of the control
+    period where that is finer: the cost of a step hardly depends on its length, and a
+    1e-6 s calibration would take seconds)."""
+    ts = scenario.timestep if scenario.steps_per_tick <= 10 else 0.1 / scenario.control_rate
     short = replace(scenario, duration=max(scenario.T, min(scenario.duration, 1.0)),
-                    warmup_min=0.0)  # fmt: skip
+                    warmup_min=0.0, timestep=ts)  # fmt: skip
+    stand = Stand()  # compiling the model is not stepping
     t = time.perf_counter()
-    run_batch([Job(Stand(), short)])
+    run_batch([Job(stand, short)])
     wall = time.perf_counter() - t
     return physics_steps(short) / wall if wall > 0 else float("inf")
 
@@ -377,10 +381,10 @@ def run_stored(
     ``spool`` ("all", "failed", "none"): whose logs ``write_log(run, path)`` (in the
     worker thread; ``report.write_run`` in the CLI) keeps in the store's log folder (a
     stored row whose logs are needed but missing is computed again). Without
-    ``write_log`` no logs are kept. A key listed
-    twice is computed once. Before starting, says the number of scenarios and simulated
-    seconds, how many are stored, and an estimated wall time (``calibrate``); above
-    ``REFUSE_ABOVE`` scenarios it refuses without ``yes``.
+    ``write_log`` no logs are kept. A key listed twice is computed once. Before starting,
+    says the number of scenarios and simulated seconds, how many are stored, and an
+    estimated wall time (``calibrate``); above ``REFUSE_ABOVE`` scenarios it refuses
+    without ``yes``.
     """
     say = progress or (lambda _msg: None)
     n = len(cfg.scenarios)
