@@ -74,7 +74,7 @@ __all__ = [
 
 MAX_DEPTH = 32  # nesting of the YAML document
 MAX_EXPANDED = 1_000_000  # nodes + scalar characters after alias expansion
-MAX_SCENARIOS = 10_000  # scenarios in one sweep
+MAX_SCENARIOS = 1_000_000  # scenarios in one sweep (above 10^5 the sweep also asks for --yes)
 MAX_SPRINGS = 1024  # springs in a spring grid (each is simulated for every scenario)
 NAME_RULE = (
     "must be a plain file name: letters, digits, '_', '.' and '-', not starting with '.' or '-'"
