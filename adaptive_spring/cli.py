@@ -124,6 +124,11 @@ def _sweep(
         log_policy(logs, 0)  # a bad --logs is refused before the config is read
     t0 = time.perf_counter()
     cfg = load_config(config, overrides=overrides)
+    if cfg.springs is not None:  # refused rather than silently ignored
+        raise AspringError(
+            f"{config}: springs: the spring-grid landscape is not run by `aspring sweep` yet; "
+            "use adaptive_spring.landscape.run_landscape (see ARCHITECTURE.md)"
+        )
     n = len(cfg.scenarios)
     policy = log_policy(logs, n)
     figures = plotter is not None and n <= LOGS_DEFAULT_LIMIT  # per-scenario panels

@@ -267,6 +267,8 @@ def write_results(
         for name in plots.FIGURE_FILES:
             plotter.submit(plots.draw, name, cases, out_dir, name=name)
             pngs.append(out_dir / name)
+    if plotter is not None:  # maps come from the rows alone, whatever the sweep's size
+        pngs += plots.submit_maps(plotter, cfg, rows, out_dir)
     caption = (
         f"aspring sweep {cfg.name}: Joule energy (K = {cfg.scenarios[0].K}) over "
         "whole cycles of a 10 s log at 100 Hz, MuJoCo twin."
@@ -279,7 +281,7 @@ def write_results(
         ("results.parquet", parquet_bytes(rows)),
         ("table.csv", table_csv(rows)),
     ):
-        if name == "table.csv" and plotter is not None and figures:
+        if name == "table.csv" and plotter is not None and pngs:
             try:
                 plotter.wait()
             except RuntimeError as e:

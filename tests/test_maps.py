@@ -206,9 +206,23 @@ def test_maps_of_a_real_grid_sweep_are_the_same_from_table_csv(tmp_path):
     assert k[1, 0] == rows[2]["k"]  # m=8.1, T=1.88: the third scenario of the grid
 
 
-def test_the_example_config_maps_and_springs():
+def test_the_example_config_maps():
     from adaptive_spring.config import load_config
 
     cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "design_map.yaml")
-    assert cfg.map_axes == ("T", "m") and cfg.springs.size == 35
+    assert cfg.map_axes == ("T", "m") and cfg.springs is None
     assert len(cfg.scenarios) == 18 and cfg.base["A"] == 0.05
+
+
+def test_a_grid_sweep_draws_its_maps_and_refuses_a_spring_grid(tmp_path):
+    from adaptive_spring.cli import main
+
+    cfg = tmp_path / "g.yaml"
+    cfg.write_text("name: g\nbase: {duration: 2.0, warmup_min: 1.0}\n"
+                   "grid: {m: [4.1, 8.1], T: [0.94, 1.88]}\n")  # fmt: skip
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "g"), "--quiet"]) == 0
+    for name in ("fig_map_k.png", "fig_map_alpha0.png", "fig_map_ratio.png"):
+        assert (tmp_path / "g" / name).stat().st_size > 0
+    cfg.write_text(cfg.read_text() + "springs: {k: [5.0, 7.0], alpha0: [-2.5]}\n")
+    assert main(["sweep", str(cfg), "--out", str(tmp_path / "s"), "--quiet"]) == 2
+    assert not (tmp_path / "s").exists()
