@@ -51,8 +51,9 @@ def main() -> None:
         text = config.read_text().replace("refine: true", "refine: false")
         config = tmp / "table1.yaml"
         config.write_text(text)
+    # --fresh: every timed sweep simulates; without it the store would serve its rows
     sweep = [sys.executable, "-m", "adaptive_spring", "sweep", str(config), "--quiet",
-             "--out", str(tmp / "table1")]  # fmt: skip
+             "--fresh", "--out", str(tmp / "table1")]  # fmt: skip
     if args.no_plots:
         sweep.append("--no-plots")
     what = "12 runs" if args.no_refine else "18 runs"
