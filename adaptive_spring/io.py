@@ -269,3 +269,20 @@ def _link_or_copy(src: str | Path, dst: str | Path) -> None:
         os.link(src, dst)
     except OSError:
         shutil.copy2(src, dst)
+
+
+def csv_lines(text: str, *, source: str) -> list[tuple[int, list[str]]]:
+    """The non-empty records of CSV text as (line number, fields), read strictly; an
+    unterminated quote or a malformed record is one InputError naming its line."""
+    import csv
+    import io as _io
+
+    reader = csv.reader(_io.StringIO(text, newline=""), strict=True)
+    lines: list[tuple[int, list[str]]] = []
+    try:
+        for fields in reader:
+            if fields:
+                lines.append((reader.line_num, fields))
+    except csv.Error as e:
+        raise InputError(f"{source}: line {reader.line_num}: not valid CSV: {e}") from None
+    return lines

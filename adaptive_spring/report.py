@@ -36,7 +36,7 @@ from adaptive_spring import plots
 from adaptive_spring.config import SweepConfig
 from adaptive_spring.errors import AspringError, InputError, clip
 from adaptive_spring.experiment import LOG_COLUMNS, RunResult, conventions
-from adaptive_spring.io import _link_or_copy, atomic_write, read_text
+from adaptive_spring.io import _link_or_copy, atomic_write, csv_lines, read_text
 from adaptive_spring.model import model_hash, model_path
 from adaptive_spring.plotworker import PlotWorker
 from adaptive_spring.store import Store
@@ -301,17 +301,9 @@ def read_table(path: Path) -> list[dict]:
     field), no data rows, a missing column, a row with the wrong number of fields, or
     a scenario or checked value that is not a number.
     """
-    import csv
 
     text = read_text(path, what="reference table")
-    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
-    lines: list[tuple[int, list[str]]] = []
-    try:
-        for fields in reader:
-            if fields:
-                lines.append((reader.line_num, fields))
-    except csv.Error as e:
-        raise InputError(f"{path}: line {reader.line_num}: not valid CSV: {e}") from None
+    lines = csv_lines(text, source=str(path))
     if len(lines) < 2:
         raise InputError(f"{path}: reference table has no data rows")
     header = lines[0][1]

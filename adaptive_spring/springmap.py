@@ -51,9 +51,7 @@ holds only the new task's data; the estimate then corrects the map online.
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,6 +59,7 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_spring.errors import InputError, clip
+from adaptive_spring.io import csv_lines
 
 AXES = ("m", "T", "A", "h0")
 REQUIRED = (*AXES, "k", "alpha0", "status")
@@ -188,14 +187,7 @@ def _num(row: dict, col: str, *, where: str) -> float:
 def parse_map(text: str, *, source: str = "<map>") -> SpringMap:
     """Build a :class:`SpringMap` from a sweep table's CSV text; one-line InputError
     naming the line and column of the first problem."""
-    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
-    lines: list[tuple[int, list[str]]] = []
-    try:
-        for fields in reader:
-            if fields:
-                lines.append((reader.line_num, fields))
-    except csv.Error as e:
-        raise InputError(f"{source}: line {reader.line_num}: not valid CSV: {e}") from None
+    lines = csv_lines(text, source=str(source))
     if not lines:
         raise InputError(f"{source}: the map is empty (expected a sweep's table.csv)")
     header = [h.strip() for h in lines[0][1]]

@@ -189,10 +189,17 @@ def log(
         host.close()
         if csv is not None:
             csv.close()
+    _finish(summary, as_json=as_json, connect=connect, wait=wait,
+            fault_tail=f" ({summary.rows} rows logged to {out})")
+
+
+def _finish(summary, *, as_json: bool, connect: str, wait: float, fault_tail: str = "") -> None:
+    """Print a session's summary, then turn how it ended into the exit: a stand fault,
+    a failed write, an interruption (130) or no telemetry at all."""
     typer.echo(json.dumps(summary.to_dict(), indent=2) if as_json else summary.text())
     if summary.fault:
-        raise P.StandFault(f"the stand {summary.stand} reports a fault: {summary.fault} "
-                           f"({summary.rows} rows logged to {out})")
+        raise P.StandFault(f"the stand {summary.stand} reports a fault: {summary.fault}"
+                           + fault_tail)
     if summary.write_error:
         raise BenchError(summary.write_error)
     if summary.interrupted:
@@ -274,15 +281,7 @@ def adapt(
         host.close()
         if csv is not None:
             csv.close()
-    typer.echo(json.dumps(summary.to_dict(), indent=2) if as_json else summary.text())
-    if summary.fault:
-        raise P.StandFault(f"the stand {summary.stand} reports a fault: {summary.fault}")
-    if summary.write_error:
-        raise BenchError(summary.write_error)
-    if summary.interrupted:
-        raise typer.Exit(130)
-    if summary.rows == 0:
-        raise BenchError(f"no telemetry received from {connect} within {wait:g} s")
+    _finish(summary, as_json=as_json, connect=connect, wait=wait)
 
 
 @bench_app.command()
