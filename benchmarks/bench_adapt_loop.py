@@ -29,6 +29,9 @@ from tempfile import TemporaryDirectory
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the bench test helpers
+
+from bench_helpers.procs import last_t  # noqa: E402
 
 from adaptive_spring.adapt import run_timeline  # noqa: E402
 from adaptive_spring.bench.adapt import settled_by_phase  # noqa: E402
@@ -37,19 +40,6 @@ from adaptive_spring.timeline import load_timeline  # noqa: E402
 
 def _cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "adaptive_spring", "bench", *args]
-
-
-def _last_t(path: Path) -> float:
-    try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError:
-        return -math.inf
-    for line in reversed(lines[1:]):
-        try:
-            return float(line.split(",", 1)[0])
-        except ValueError:
-            continue
-    return -math.inf
 
 
 def closed_loop(tl, cfg: Path, *, k0: float, a0: float, speed: float, extra: list[str],
@@ -73,7 +63,7 @@ def closed_loop(tl, cfg: Path, *, k0: float, a0: float, speed: float, extra: lis
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 env=env, start_new_session=True)  # fmt: skip
         end = time.monotonic() + 10 * tl.end / speed + 120
-        while _last_t(out) < tl.end and time.monotonic() < end and host.poll() is None:
+        while last_t(out) < tl.end and time.monotonic() < end and host.poll() is None:
             time.sleep(0.2)  # a benchmark's poll, not a test's synchronisation
         os.killpg(host.pid, signal.SIGINT)
         host.wait(30)

@@ -17,14 +17,12 @@ own record of the PARAM_SETs it accepted.
 from __future__ import annotations
 
 import json
-import math
 import re
 import signal
-from pathlib import Path
 
 import numpy as np
 import pytest
-from bench_helpers.procs import bench_cmd, read_csv, to_host, wait_until
+from bench_helpers.procs import bench_cmd, last_t, read_csv, to_host, wait_until
 
 from adaptive_spring.cli import main
 
@@ -48,18 +46,6 @@ def in_process(tmp_path_factory):
     tl = load_timeline(path)
     return path, tl, run_timeline(tl, policies=("adaptive",), nthread=1)
 
-
-def last_t(path: Path) -> float:
-    try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError:
-        return -math.inf
-    for line in reversed(lines[1:]):
-        try:
-            return float(line.split(",", 1)[0])
-        except ValueError:
-            continue
-    return -math.inf
 
 
 def accepted_sets(sim) -> list[tuple[str, float]]:

@@ -7,6 +7,7 @@ children by process group; every wait has a timeout. Only loopback addresses are
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import signal
@@ -220,3 +221,17 @@ def wait_until(cond, *, timeout: float, what: str, every: float = 0.05) -> None:
 def wait_rows(path: Path, n: int, *, timeout: float = 60.0) -> None:
     """Wait until the CSV at ``path`` has at least ``n`` data rows."""
     wait_until(lambda: csv_rows(path) >= n, timeout=timeout, what=f"{n} rows in {path}")
+
+
+def last_t(path: Path) -> float:
+    """Time (first column) of the last complete row of a CSV log; -inf before any."""
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError:
+        return -math.inf
+    for line in reversed(lines[1:]):
+        try:
+            return float(line.split(",", 1)[0])
+        except ValueError:
+            continue
+    return -math.inf
