@@ -224,5 +224,14 @@ def test_a_grid_sweep_draws_its_maps_and_refuses_a_spring_grid(tmp_path):
     for name in ("fig_map_k.png", "fig_map_alpha0.png", "fig_map_ratio.png"):
         assert (tmp_path / "g" / name).stat().st_size > 0
     cfg.write_text(cfg.read_text() + "springs: {k: [5.0, 7.0], alpha0: [-2.5]}\n")
-    assert main(["sweep", str(cfg), "--out", str(tmp_path / "s"), "--quiet"]) == 2
+    # a fresh process, as a user runs it (one CI rehearsal saw 130 from a second
+    # in-process main(); not reproduced, see the closing note)
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "adaptive_spring", "sweep", str(cfg), "--out",
+                        str(tmp_path / "s"), "--quiet"], capture_output=True, text=True,
+                       timeout=120)  # fmt: skip
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.count("\n") == 1 and p.stderr.startswith("error: "), p.stderr
     assert not (tmp_path / "s").exists()
