@@ -29,11 +29,35 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def fork() -> int:
+    """``os.fork()`` with SIGINT and SIGTERM blocked across it: the child starts with
+    them blocked and ``run_and_exit`` unblocks them only once its own handlers are in
+    place. Without this, a signal landing between the fork and ``run_and_exit``'s ``try``
+    runs the parent's inherited handler in the child, whose KeyboardInterrupt unwinds
+    into a copy of the parent's code (under pytest: a second test session)."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+    try:
+        pid = os.fork()
+    except BaseException:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        raise
+    if pid:  # the parent
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    return pid
+
+
 def run_and_exit(job: Callable[[], object]) -> None:
-    """Run ``job`` in a forked child and leave with its status, never unwinding into the
-    parent's code (SIGINT included)."""
+    """Run ``job`` in a child from ``fork()`` and leave with its status, never unwinding
+    into the parent's code (SIGINT and SIGTERM included): the child's handlers are
+    installed before the signals that ``fork`` blocked are let in."""
     code = 1
     try:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
         job()
         code = 0
     except KeyboardInterrupt:
@@ -78,7 +102,7 @@ class PlotWorker:
         r, wfd = os.pipe()
         sys.stdout.flush()
         sys.stderr.flush()
-        pid = os.fork()
+        pid = fork()
         if pid == 0:
             os.close(wfd)
             run_and_exit(lambda: _serve(r, preload))
@@ -133,8 +157,7 @@ def _read_exact(f, n: int) -> bytes:
 
 
 def _serve(rfd: int, preload: str | None) -> None:
-    # SIGTERM from close() stops this process and, through the handler, its jobs.
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    # SIGTERM from close() stops this process (run_and_exit's handler) and its jobs.
     children: list[int] = []
     try:
         if preload:
@@ -143,7 +166,7 @@ def _serve(rfd: int, preload: str | None) -> None:
             while first := f.read(1):  # EOF between messages: all work has been sent
                 size = int.from_bytes(first + _read_exact(f, 7), "little")
                 fn, args = pickle.loads(_read_exact(f, size))
-                pid = os.fork()
+                pid = fork()
                 if pid == 0:
                     run_and_exit(lambda fn=fn, args=args: fn(*args))
                 children.append(pid)
