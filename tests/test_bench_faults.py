@@ -236,3 +236,21 @@ def test_tcp_eof_no_busy_loop_stock_does():
     # gives it); ours waits in the selector and says nothing
     assert stock_out.count("EOF on TCP socket") > 100
     assert ours_cpu < min(0.1, stock_cpu) and ours_out == ""
+
+
+def test_a_stand_behind_its_clock_still_keeps_the_link(procs, tmp_path):
+    """At ``--speed 1000`` no machine keeps up with the stand's clock (100k ticks/s): it
+    ticks flat out, yet still polls its link, so heartbeats flow both ways and the
+    logger never sees the link drop (a stand that only polled when ahead of its clock
+    starved the link on a loaded machine and dropped closed-loop sessions)."""
+    sim, url = procs.sim("tcpin:127.0.0.1:0", "--speed", "1000")
+    out = tmp_path / "behind.csv"
+    log = procs.start(bench_cmd("log", "--connect", to_host(url), "--seconds", "7", "--out",
+                                str(out), "--json"), name="log behind")  # fmt: skip
+    log.wait_line(r"link up", timeout=30)
+    assert log.wait(120) == 0, log.text()
+    assert "link lost" not in log.stderr(), log.text()
+    sim.signal(signal.SIGINT)
+    sim.wait(30)
+    _, m = sim.wait_line(r"stopped after \d+ ticks.* (\d+) overruns", timeout=10)
+    assert int(m.group(1)) > 0, sim.text()  # it really was behind its clock

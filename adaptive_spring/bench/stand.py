@@ -78,6 +78,7 @@ if TYPE_CHECKING:
     from adaptive_spring.timeline import Timeline
 
 FAULT_TRACKING_M = 0.1  # |h - h_ref| beyond this is a fault (2x the largest amplitude)
+POLL_BEHIND_S = 0.02  # s: a stand behind its clock still polls the link this often
 
 
 def say(text: str) -> None:
@@ -268,7 +269,7 @@ class SimStand:
             f"{' writable' if 'SPR_K' not in self.read_only else ' read-only'}, "
             f"signing {'on' if self.link.sig else 'off'})")
         period = self.dt / self.speed
-        start = t0 = time.monotonic()
+        start = t0 = polled = time.monotonic()
         n = 0
         try:
             while not self._stop:
@@ -287,8 +288,12 @@ class SimStand:
                         t0 = now - n * period
                     self._tick()
                     n += 1
-                    continue
-                wait = due - now if not (self.fault or self._hold) else 0.05
+                    if now - polled < POLL_BEHIND_S:
+                        continue
+                    wait = 0.0  # behind the clock: still hear the link (heartbeats)
+                else:
+                    wait = due - now if not (self.fault or self._hold) else 0.05
+                polled = now
                 if seconds:
                     wait = min(wait, max(0.0, start + seconds - now))
                 for r in self.link.poll(wait):
