@@ -6,6 +6,11 @@ apart. Where each value comes from is in ``models/README.md``. The scenario's de
 (mass, timestep, rates) live in ``scenario.FIELDS``.
 """
 
+from importlib import resources
+from pathlib import Path
+
+MODEL_FILE = "leg_stand.xml"  # the built-in stand, in the adaptive_spring.models package
+
 LINK_LENGTH = 0.28  # m, thigh (hip pitch axis to knee axis) = shin (knee axis to foot centre)
 HIP_FOOT_OFFSET = 0.105  # m, hip-to-foot-centre distance at slider height h = 0
 CAD_KNEE_BEND = 2.73  # rad, knee bend from straight at the authors' alpha = 0
@@ -16,3 +21,8 @@ KV = 1.0  # N*m*s/rad, PD derivative gain
 K_JOULE = 2.2  # W/(N*m)^2, Joule-model constant K in E = K * sum(tau^2) * dt (authors' code)
 
 JOINTS = ("hip_roll", "hip_pitch", "knee")  # actuated joints, in actuator order
+
+
+def model_path() -> Path:
+    """Path of the built-in stand model, from the installed package or the source tree."""
+    return Path(str(resources.files("adaptive_spring.models").joinpath(MODEL_FILE)))

@@ -17,6 +17,19 @@ Semantics of a run (all SI units, radians):
   periods of the log, samples ``[0, round(n_cycles*T*rate))``. The Joule energy is
   ``E = K*sum(tau_motor**2)*dt`` with ``dt = 1/control_rate``; ``P = E/window``.
 
+The stand (``Stand.stand``, a ``stand_params.StandParams``; the compiled model's own
+values when none was applied) also sets, per run:
+
+- the control rate, where it gives one: it replaces the scenario's (``stand_scenario``;
+  the result's ``scenario`` is the one that ran);
+- the PD gains in ``ctrl = q_ref + (kv/kp)*qdot_ref``;
+- the sampling instant: ``before`` takes sample ``i`` from the last physics step before
+  the update at ``t_i`` (one step earlier, with the previous reference), still stamped
+  ``t_i``; the warm-up then ends one step later than its last sample;
+- the torque sensor: the logged ``tau_motor`` is ``torque_scale*tau + torque_offset``,
+  tau the actuator's true torque; ``E`` and ``P`` are computed from the true torque at
+  the sample instants.
+
 Torque sign: positive in the joint's positive direction. Knee angle ``alpha``: the
 authors' convention, 0 at a knee bend of 2.73 rad, negative extends the leg. The knee
 spring torque is ``tau_spring = -k*(alpha - ref)``, MuJoCo's ``qfrc_spring``.
@@ -47,7 +60,7 @@ from collections import deque
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -56,6 +69,7 @@ from adaptive_spring.energy import joule_energy, mean_power
 from adaptive_spring.errors import SimulationError
 from adaptive_spring.model import Stand, facts
 from adaptive_spring.scenario import Scenario
+from adaptive_spring.stand_params import StandParams
 from adaptive_spring.trajectory import base_height, leg_ik, position_control
 
 LOG_COLUMNS = (
@@ -134,6 +148,7 @@ class RunResult:
     status: str = "ok"
     reason: str = ""
     wall_s: float = 0.0
+    stand: StandParams | None = None  # the stand it ran on (None: the built-in one)
 
     @property
     def dt(self) -> float:
@@ -158,14 +173,18 @@ class RunResult:
             "reason": self.reason,
             "scenario": s.to_dict(),
             "units": LOG_UNITS,
-            "conventions": conventions(s),
+            "conventions": conventions(s, stand=self.stand),
         }
 
 
-def conventions(s: Scenario) -> dict:
+def conventions(s: Scenario, *, stand: StandParams | None = None) -> dict:
     """The conventions every output carries; the stand's numbers are read from the
-    compiled built-in model (``model.facts``), the units from the scenario schema."""
+    compiled built-in model (``model.facts``) or the stand description given, the units
+    from the scenario schema."""
     f = facts()
+    kp, kv = (f.kp, f.kv) if stand is None else (stand.kp, stand.kv)
+    sample = "after" if stand is None else stand.sample
+    offset, scale = (0.0, 1.0) if stand is None else (stand.torque_offset, stand.torque_scale)
     return {
         "units": "SI (m, kg, s, N*m), angles in rad",
         "torque_sign": "positive in the joint's positive direction; tau_motor is the knee actuator",
@@ -177,12 +196,16 @@ def conventions(s: Scenario) -> dict:
         "timestep_s": s.timestep,
         "integrator": s.integrator,
         "control_rate_hz": s.control_rate,
-        "pd": {"kp": f.kp, "kv": f.kv, "ctrl": "q_ref + (kv/kp)*qdot_ref, held between updates"},
+        "pd": {"kp": kp, "kv": kv, "ctrl": "q_ref + (kv/kp)*qdot_ref, held between updates"},
         "warmup_s": s.warmup,
         "logged_s": s.duration,
         "energy": f"E = K*sum(tau_motor^2)*dt, K = {s.K}, dt = {1 / s.control_rate} s, "
         "over whole cycles from t = 0",
-        "sample_instant": "right after each reference update",
+        "sample_instant": "right after each reference update" if sample == "after" else
+        "one physics step before each reference update (the previous reference), "
+        "stamped with the update's time",
+        "torque_sensor": f"logged tau_motor = {scale:g}*tau + {offset:g} N*m, tau the "
+        "knee actuator's true torque; E and P use the true torque",
         "scenario_units": s.schema.units(),
     }
 
@@ -233,8 +256,17 @@ def _warned(data: mujoco.MjData) -> bool:
 
 
 # -- the two simulation paths -----------------------------------------------------------
+def stand_scenario(stand: Stand, scenario: Scenario) -> Scenario:
+    """The scenario as it runs on this stand: its control rate where the stand sets one."""
+    rate = stand.stand.control_rate
+    if rate is None or rate == scenario.control_rate:
+        return scenario
+    return replace(scenario, control_rate=rate)
+
+
 def configure(stand: Stand, scenario: Scenario, *, k: float, ref: float) -> None:
-    """Apply a scenario's mass, numerics and a spring to the stand, without recompiling."""
+    """Apply a scenario's mass, numerics and a spring to the stand, without recompiling
+    (the scenario as ``stand_scenario`` gives it)."""
     scenario.validate()
     if stand.mass != scenario.m:
         stand.set_mass(scenario.m)
@@ -243,19 +275,22 @@ def configure(stand: Stand, scenario: Scenario, *, k: float, ref: float) -> None
     stand.set_spring(k=k, ref=ref)
 
 
-def references(scenario: Scenario, t: np.ndarray) -> tuple[np.ndarray, ...]:
+def references(
+    scenario: Scenario, t: np.ndarray, *, stand: StandParams | None = None
+) -> tuple[np.ndarray, ...]:
     """h_ref (n,), q_ref (n, 3), ctrl (n, 3), hdot_ref (n,) and qdot_ref (n, 3) at times
-    t (s)."""
+    t (s); ctrl with the stand's PD gains (None: the built-in ones)."""
     h, hdot = base_height(t, h0=scenario.h0, A=scenario.A, T=scenario.T)
     q, qdot = leg_ik(h, hdot)
-    return h, q, position_control(q, qdot), hdot, qdot
+    gains = {} if stand is None else {"kp": stand.kp, "kv": stand.kv}
+    return h, q, position_control(q, qdot, **gains), hdot, qdot
 
 
 def reset(stand: Stand, scenario: Scenario, t0: float) -> None:
     """Put the stand in the IK pose of time t0 with the reference velocities."""
     m, d = stand.model, stand.data
     mujoco.mj_resetData(m, d)
-    h, q, _, hdot, qdot = references(scenario, np.array([t0]))
+    h, q, _, hdot, qdot = references(scenario, np.array([t0]), stand=stand.stand)
     d.qpos[stand.slider_qpos] = h[0]
     d.qvel[m.jnt_dofadr[m.joint("slider").id]] = hdot[0]
     d.qpos[stand.joint_qpos] = q[0]
@@ -307,11 +342,16 @@ class Stepper:
     the current tick, samples the stand (see the module docstring) and steps one
     control period. References are computed in blocks, so an open-ended run costs
     the same per tick as a fixed-length one. The spring may change between ticks.
+    The stand's control rate, gains, sampling instant and torque sensor apply (module
+    docstring); ``scenario`` is the one that runs (``stand_scenario``). With
+    ``sample = before``, a tick right after the reset (no step taken yet) samples the
+    reset state.
     """
 
     BLOCK = 1024
 
     def __init__(self, stand: Stand, scenario: Scenario, *, k: float = 0.0, ref: float = 0.0):
+        scenario = stand_scenario(stand, scenario)
         configure(stand, scenario, k=k, ref=ref)
         self.stand, self.scenario = stand, scenario
         self.n_warm = round(scenario.warmup * scenario.control_rate)
@@ -329,7 +369,7 @@ class Stepper:
         b = i - i % self.BLOCK
         if b != self._block_start:
             t = (np.arange(b, b + self.BLOCK) - self.n_warm) / self.scenario.control_rate
-            h, q, ctrl, _, _ = references(self.scenario, t)
+            h, q, ctrl, _, _ = references(self.scenario, t, stand=self.stand.stand)
             self._h, self._alpha, self._ctrl = h, q[:, 2], ctrl
             self._block_start = b
         j = i - b
@@ -344,8 +384,12 @@ class Stepper:
             mujoco.mj_step(m, d, nstep)
             self.tick_index += 1
 
-    def tick(self, out: np.ndarray | None = None) -> np.ndarray:
+    def tick(self, out: np.ndarray | None = None, *, raw: bool = False) -> np.ndarray:
         """Sample the stand at the current tick, then step one control period.
+
+        Args:
+          out: (len(LOG_COLUMNS),) array to fill, or None.
+          raw: log the true knee torque, not the torque sensor's reading.
 
         Returns:
           (len(LOG_COLUMNS),) row ordered as ``LOG_COLUMNS`` (written into ``out``
@@ -354,11 +398,18 @@ class Stepper:
         st = self.stand
         m, d = st.model, st.data
         h_ref, alpha_ref, ctrl = self._refs(self.tick_index)
-        d.ctrl[:] = ctrl
-        mujoco.mj_forward(m, d)  # sensors at t_i with the new reference
+        params = st.stand
+        if params.sample == "after":
+            d.ctrl[:] = ctrl
+            mujoco.mj_forward(m, d)  # sensors at t_i with the new reference
+        # before: d.sensordata is still that of the last physics step (mj_step computes
+        # the sensors at the start of a step, with its control)
         row = np.empty(len(LOG_COLUMNS)) if out is None else out
         log_rows(st, d.sensordata[None], t=self.time, h_ref=h_ref, alpha_ref=alpha_ref,
                  out=row[None], adr=self._adr)  # fmt: skip
+        if not raw and not params.sensor_is_identity:
+            row[_COL["tau_motor"]] = params.sensed(row[_COL["tau_motor"]])
+        d.ctrl[:] = ctrl
         mujoco.mj_step(m, d, self.scenario.steps_per_tick)
         self.tick_index += 1
         return row
@@ -381,6 +432,7 @@ def run(
     requested (checked every tick).
     """
     wall = time.perf_counter()
+    scenario = stand_scenario(stand, scenario)
     with _capture_warnings() as warnings:
         stepper = Stepper(stand, scenario, k=k, ref=ref)
         n_log = round(scenario.duration * scenario.control_rate)
@@ -392,11 +444,11 @@ def run(
                 break
         for j in range(n_log if not warnings.count else 0):
             _check_stop(cancel)
-            stepper.tick(rows[j])
+            stepper.tick(rows[j], raw=True)
             if warnings.count:
                 break
     log = _log(rows)
-    result = _result(scenario, k, ref, log, _reason(stand.data, warnings, log))
+    result = _result(scenario, k, ref, log, _reason(stand.data, warnings, log), stand=stand)
     result.wall_s = time.perf_counter() - wall
     return result
 
@@ -430,12 +482,12 @@ class RunPlan:
     ctrl: np.ndarray
 
     @classmethod
-    def of(cls, scenario: Scenario) -> RunPlan:
+    def of(cls, scenario: Scenario, *, stand: StandParams | None = None) -> RunPlan:
         rate = scenario.control_rate
         n_warm = round(scenario.warmup * rate)
         n_log = round(scenario.duration * rate)
         t = (np.arange(n_warm + n_log) - n_warm) / rate
-        h_ref, q_ref, ctrl, _, _ = references(scenario, t)
+        h_ref, q_ref, ctrl, _, _ = references(scenario, t, stand=stand)
         return cls(n_warm, n_log, scenario.steps_per_tick, t[n_warm:], h_ref[n_warm:],
                    q_ref[n_warm:, 2], ctrl)  # fmt: skip
 
@@ -449,11 +501,14 @@ def _run_chunked(job: Job, cancel: threading.Event | None) -> RunResult:
     from mujoco import rollout
 
     wall = time.perf_counter()
-    st, sc = job.stand, job.scenario
+    st = job.stand
+    sc = stand_scenario(st, job.scenario)
     configure(st, sc, k=job.k, ref=job.ref)
-    plan = RunPlan.of(sc)
+    plan = RunPlan.of(sc, stand=st.stand)
     m, d = st.model, st.data
-    nps, first = plan.steps_per_tick, plan.n_warm * plan.steps_per_tick
+    nps = plan.steps_per_tick
+    # the physics step whose sensors make logged sample 0 (sample j: first + j*nps)
+    first = plan.n_warm * nps - (1 if st.stand.sample == "before" else 0)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     state = np.empty((1, mujoco.mj_stateSize(m, spec)))
     samples = np.full((plan.n_log, m.nsensordata), np.nan)
@@ -477,11 +532,11 @@ def _run_chunked(job: Job, cancel: threading.Event | None) -> RunResult:
             j0 = (lo - first) // nps
             if warnings.count or _warned(d):
                 break  # this chunk's samples and later ones stay NaN
-            picked = sens[0, lo - s0 :: nps]
+            picked = sens[0, lo - s0 :: nps][: max(plan.n_log - j0, 0)]  # before: one past
             samples[j0 : j0 + len(picked)] = picked
     rows = log_rows(st, samples, t=plan.t, h_ref=plan.h_ref, alpha_ref=plan.alpha_ref)
     log = _log(rows)
-    result = _result(sc, job.k, job.ref, log, _reason(d, warnings, log))
+    result = _result(sc, job.k, job.ref, log, _reason(d, warnings, log), stand=st)
     result.wall_s = time.perf_counter() - wall
     return result
 
@@ -518,12 +573,16 @@ def run_batch(
 
 
 def _result(
-    scenario: Scenario, k: float, ref: float, log: dict[str, np.ndarray], reason: str
-) -> RunResult:
+    scenario: Scenario, k: float, ref: float, log: dict[str, np.ndarray], reason: str,
+    *, stand: Stand,
+) -> RunResult:  # fmt: skip
+    """The run's result; its energy from the true torque, then the log's tau_motor
+    becomes the torque sensor's reading."""
     rate = scenario.control_rate
     n_cycles = scenario.n_cycles
     window = (0, round(n_cycles * scenario.T * rate))
-    result = RunResult(scenario, k, ref, log, window, n_cycles, float("nan"), float("nan"))
+    result = RunResult(scenario, k, ref, log, window, n_cycles, float("nan"), float("nan"),
+                       stand=stand.params)  # fmt: skip
     if not reason:
         tau = result.windowed("tau_motor")
         with np.errstate(over="ignore", invalid="ignore"):
@@ -535,6 +594,9 @@ def _result(
             reason = f"energy is not a finite number (E = {E} J with K = {scenario.K:g})"
     if reason:
         result.status, result.reason = "failed", reason
+    sensor = stand.stand
+    if not sensor.sensor_is_identity:
+        log["tau_motor"] = np.asarray(sensor.sensed(log["tau_motor"]))
     return result
 
 

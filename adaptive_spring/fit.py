@@ -13,10 +13,16 @@ Variants (:func:`fit_model`): a fixed stiffness (only alpha0 fitted), hardware b
 energy model (closed form with regeneration, numeric without). A spring that would need
 ``k < 0`` is not passive: the fit then says "no passive spring helps" and returns the best
 feasible answer, possibly no spring (``k = 0``, ``alpha0`` NaN).
+
+Per-cycle spread (:func:`cycle_spread`): the same fit on each whole cycle of a window
+alone; ``k_std`` and ``alpha0_std`` are the sample standard deviations (``ddof=1``) of
+the per-cycle values, NaN with fewer than two cycles that give a value (a cycle whose
+fit is degenerate, or that needs no spring, has no alpha0).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from functools import partial
 
@@ -461,3 +467,73 @@ def fit_model(
         closed_form=closed,
         note=note,
     )
+
+
+# --- Per-cycle spread ----------------------------------------------------------------
+def cycle_bounds(
+    *, start: int, end: int, period_samples: float, n_cycles: int | None = None
+) -> list[tuple[int, int]]:
+    """The whole cycles of ``[start, end)``: ``[start + round(c*P), start + round((c+1)*P))``
+    for ``c = 0 .. n - 1``, P the period in samples (fractional), n ``n_cycles`` or the
+    whole cycles that fit to half a sample, ``floor((end - start + 0.5)/P)``; no cycle
+    ends past ``end``."""
+    if not (math.isfinite(period_samples) and period_samples > 0):
+        return []
+    n = n_cycles if n_cycles is not None else int((end - start + 0.5) // period_samples)
+    edges = [min(start + round(c * period_samples), end) for c in range(n + 1)]
+    return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+@dataclass(frozen=True)
+class CycleSpread:
+    """Per-cycle fits over whole cycles.
+
+    bounds: ((start, end), ...) sample indices of each cycle, end excluded; k: (n,)
+    per-cycle k*, N*m/rad; alpha0: (n,) per-cycle alpha0*, rad (NaN for a cycle whose
+    fit is degenerate or needs no spring; k is NaN for a degenerate one); k_std,
+    alpha0_std: sample standard deviation (ddof=1) of the finite values, NaN when
+    fewer than two.
+    """
+
+    bounds: tuple[tuple[int, int], ...]
+    k: np.ndarray
+    alpha0: np.ndarray
+    k_std: float
+    alpha0_std: float
+
+
+def _std(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.std(x, ddof=1)) if x.size >= 2 else float("nan")
+
+
+def cycle_spread(
+    *,
+    alpha: np.ndarray,
+    tau: np.ndarray,
+    dt: float,
+    bounds: list[tuple[int, int]],
+    model: EnergyModel | None = None,
+    omega: np.ndarray | None = None,
+    k: float | None = None,
+    k_max: float | None = None,
+    ref_range: tuple[float, float] | None = None,
+) -> CycleSpread:
+    """The fit of :func:`fit_model` (same model, variant and bounds) on each cycle alone.
+
+    Args:
+      alpha, tau, omega: (n,) the whole log's angle (rad), torque (N*m) and angular
+        velocity (rad/s, electrical model only); bounds index into them.
+      bounds: the cycles (:func:`cycle_bounds`).
+      dt, model, k, k_max, ref_range: as :func:`fit_model`.
+    """
+    ks, a0s = np.full(len(bounds), np.nan), np.full(len(bounds), np.nan)
+    for i, (s, e) in enumerate(bounds):
+        try:
+            out = fit_model(alpha=alpha[s:e], tau=tau[s:e], dt=dt, model=model,
+                            omega=None if omega is None else omega[s:e], k=k, k_max=k_max,
+                            ref_range=ref_range)  # fmt: skip
+        except FitError:  # a degenerate cycle gives no value
+            continue
+        ks[i], a0s[i] = out.fit.k, out.fit.alpha0
+    return CycleSpread(tuple(bounds), ks, a0s, _std(ks), _std(a0s))

@@ -49,7 +49,7 @@ from adaptive_spring.energy import (
     mean_power,
 )
 from adaptive_spring.errors import ConfigError, FitError, InputError, LogError, clip
-from adaptive_spring.fit import FitOutcome, fit_model, spring_torque
+from adaptive_spring.fit import FitOutcome, cycle_bounds, cycle_spread, fit_model, spring_torque
 from adaptive_spring.io import atomic_write_with
 from adaptive_spring.logs import Log, parse_window, read_log
 from adaptive_spring.window import Window, check_angle_moves, find_window
@@ -169,6 +169,14 @@ def fit_log(
         omega = log.velocity()[w.start : w.end] if model.needs_velocity else None
         out = fit_model(alpha=alpha, tau=tau, dt=log.dt, model=model, omega=omega, k=k,
                         k_max=k_max, ref_range=ref_range)  # fmt: skip
+        period = (w.auto.period_samples if w.auto is not None
+                  else None if w.period_s is None else w.period_s / log.dt)  # fmt: skip
+        bounds = [] if period is None else cycle_bounds(
+            start=w.start, end=w.end, period_samples=period,
+            n_cycles=w.auto.n_cycles if w.auto is not None else None)  # fmt: skip
+        spread = cycle_spread(alpha=log.alpha, tau=log.tau, dt=log.dt, bounds=bounds,
+                              model=model, omega=log.velocity() if model.needs_velocity
+                              else None, k=k, k_max=k_max, ref_range=ref_range)  # fmt: skip
     info = {
         "window": [w.start, w.end],
         "window_source": w.source,
@@ -176,6 +184,13 @@ def fit_log(
         "period_s": w.period_s,
         "n_cycles": w.n_cycles,
         "window_mismatch": w.auto.mismatch if w.auto is not None else None,
+        "k_std": spread.k_std,
+        "alpha0_std": spread.alpha0_std,
+        "per_cycle": {
+            "windows": [list(b) for b in spread.bounds],
+            "k": spread.k.tolist(),
+            "alpha0": spread.alpha0.tolist(),
+        },
     }
     return out, info
 
@@ -231,6 +246,8 @@ def report(*, log: Log, out: FitOutcome, info: dict, with_info: dict | None = No
         "window": info["window"],
         "period_s": info["period_s"],
         "n_cycles": info["n_cycles"],
+        "k_std": info["k_std"],
+        "alpha0_std": info["alpha0_std"],
         "residual_rms": f.residual_rms,
         "model": out.model.describe(),
         "mu": f.k,
@@ -246,6 +263,7 @@ def report(*, log: Log, out: FitOutcome, info: dict, with_info: dict | None = No
         "window_source": info["window_source"],
         "window_s": info["window_s"],
         "window_mismatch": info["window_mismatch"],
+        "per_cycle": info["per_cycle"],
         "n": f.n,
         "dt": f.dt,
         "dt_source": log.dt_source,
@@ -259,6 +277,8 @@ def report(*, log: Log, out: FitOutcome, info: dict, with_info: dict | None = No
             "angle": f"as logged in column {log.columns.get('angle')!r}",
             "motor_torque_with_spring": "tau - tau_spring = tau + k*(alpha - alpha0)",
             "energy_window": "samples [start, end), end excluded",
+            "spread": "k_std, alpha0_std: sample std (ddof=1) of the same fit on each whole "
+            "cycle of the window alone (per_cycle); None with fewer than 2 cycles",
         },
     }  # fmt: skip
     if with_info is not None:
@@ -353,6 +373,9 @@ def table(r: dict) -> str:
                                     if r["active_bounds"] else "")),
         ("k*", f"{r['k']:.10g} N*m/rad   (paper's mu* = k*)"),
         ("alpha0*", f"{_g(r['alpha0'], '.10g')} rad"),
+        ("k_std", f"{_g(r['k_std'], '.4g')} N*m/rad   (per-cycle spread, ddof=1, "
+                  f"{len(r['per_cycle']['k'])} whole cycles)"),
+        ("alpha0_std", f"{_g(r['alpha0_std'], '.4g')} rad"),
         ("spring", spring),
         ("E0", f"{_g(r['E0'], '.10g')} J      P0     {_g(r['P0'])} W   (no spring)"),
         ("E_pred", f"{_g(r['E_pred'], '.10g')} J      P_pred {_g(r['P_pred'])} W   "

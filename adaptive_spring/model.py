@@ -8,31 +8,30 @@ varies is changed in place between runs, never by recompiling:
 - the knee's parallel spring: ``model.jnt_stiffness`` (N*m/rad) and
   ``model.qpos_spring`` (rad, knee angle convention), so MuJoCo applies
   ``qfrc_spring = -k*(alpha - alpha0)`` at every physics step;
-- timestep (s) and integrator.
+- timestep (s) and integrator;
+- the stand description (``stand_params.StandParams``: link masses, damping, friction,
+  gains, ...), ``Stand(params=...)`` or ``set_params``, applied by
+  ``stand_params.apply_stand`` onto the compiled model. Without one the compiled model
+  is left exactly as built.
 """
 
 from __future__ import annotations
 
+import copy
 import functools
 import hashlib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from adaptive_spring.constants import JOINTS
+from adaptive_spring.constants import JOINTS, model_path
 from adaptive_spring.errors import ConfigError
 from adaptive_spring.scenario import INTEGRATORS as INTEGRATOR_NAMES
+from adaptive_spring.stand_params import StandParams, apply_stand, read_stand
 
-MODEL_FILE = "leg_stand.xml"
 INTEGRATORS = {n: getattr(mujoco.mjtIntegrator, f"mjINT_{n.upper()}") for n in INTEGRATOR_NAMES}
-
-
-def model_path() -> Path:
-    """Path of the built-in stand model, from the installed package or the source tree."""
-    return Path(str(resources.files("adaptive_spring.models").joinpath(MODEL_FILE)))
 
 
 def model_hash(path: Path | None = None) -> str:
@@ -105,14 +104,27 @@ class Stand:
       model, data: the MuJoCo model and data.
       knee_qpos, knee_dof, slider_qpos: addresses of the knee and slider in qpos/qvel.
       actuators: (3,) actuator ids ordered as ``constants.JOINTS``.
+      params: the stand description applied, or None for the compiled model as built
+        (``stand`` gives the parameters in effect either way).
     """
 
-    def __init__(self, *, path: Path | str | None = None, xml: str | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        path: Path | str | None = None,
+        xml: str | None = None,
+        params: StandParams | None = None,
+    ) -> None:
         if xml is not None:
             self.model = mujoco.MjModel.from_xml_string(xml)
         else:
             self.model = mujoco.MjModel.from_xml_path(str(path or model_path()))
         self.data = mujoco.MjData(self.model)
+        self._compiled = copy.copy(self.model)  # apply_stand works from the values as built
+        self.params: StandParams | None = None
+        self._built: StandParams | None = None
+        if params is not None:
+            self.set_params(params)
         m = self.model
         self.base_body = m.body("base").id
         self.knee_joint = m.joint("knee").id
@@ -125,6 +137,20 @@ class Stand:
         self.sensor_adr = {m.sensor(i).name: int(m.sensor_adr[i]) for i in range(m.nsensor)}
 
     # -- run-time parameters -------------------------------------------------------
+    @property
+    def stand(self) -> StandParams:
+        """The stand parameters in effect (the compiled model's when none were applied)."""
+        if self.params is not None:
+            return self.params
+        if self._built is None:
+            self._built = read_stand(self._compiled)
+        return self._built
+
+    def set_params(self, params: StandParams) -> None:
+        """Apply a stand description (absolute: replaces the previous one)."""
+        apply_stand(self.model, params, compiled=self._compiled)
+        self.params = params
+
     @property
     def mass(self) -> float:
         """Upper-body mass m, kg."""
