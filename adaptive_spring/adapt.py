@@ -37,10 +37,11 @@ next tick. Adjustment energy is ``policy.adjust_energy`` of each tick's move of 
 
 Energy per cycle (cycles: ``Timeline.cycles``): ``E_knee = K*sum(tau_motor**2)*dt`` over
 the cycle's samples, ``E_adjust`` the adjustment energy of its ticks, ``E_total`` their
-sum, J. Per phase: sums over its whole cycles; ``P_settled`` the mean total power over
-the last half of them (``cycles[n//2:]``); ``cycles_to_converge`` the first cycle from
-which on every cycle has ``E_total <= E_total(oracle) + 0.01*E_total(none)`` (same
-cycle), None if never.
+sum, J (tau_motor the actuator's true torque; the estimator sees the stand's torque
+sensor, ``stand_params``). Per phase: sums over its whole cycles; ``P_settled`` the
+mean total power over the last half of them (``cycles[n//2:]``); ``cycles_to_converge``
+the first cycle from which on every cycle has
+``E_total <= E_total(oracle) + 0.01*E_total(none)`` (same cycle), None if never.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ import numpy as np
 
 from adaptive_spring import estimator as est_lib
 from adaptive_spring import policy as pol_lib
-from adaptive_spring.errors import SimulationError
+from adaptive_spring.errors import ConfigError, SimulationError
 from adaptive_spring.estimator import Stats
 from adaptive_spring.experiment import (
     COLUMN_INDEX,
@@ -74,6 +75,7 @@ from adaptive_spring.fit import fit_spring
 from adaptive_spring.model import Stand
 from adaptive_spring.policy import Target, adjust_energy, constrained_optimum
 from adaptive_spring.springmap import FeedForward
+from adaptive_spring.stand_params import StandParams
 from adaptive_spring.timeline import Timeline
 from adaptive_spring.trajectory import leg_ik, position_control
 
@@ -210,6 +212,7 @@ class AdaptResult:
     phases: list[dict] = field(default_factory=list)
     wall_s: float = 0.0
     without_map: PolicyRun | None = None
+    stand: StandParams | None = None  # the stand description (None: the built-in one)
 
     def to_json(self) -> dict:
         """``{"phases": [{"index", "scenario", "policies": {name: {...}}}]}``; NaN -> null."""
@@ -243,7 +246,9 @@ class TimelineStepper(Stepper):
             t = (np.arange(b, b + self.BLOCK) - self.n_warm) / self.scenario.control_rate
             h, hdot = self.timeline.reference(t)
             q, qdot = leg_ik(h, hdot)
-            self._h, self._alpha, self._ctrl = h, q[:, 2], position_control(q, qdot)
+            p = self.stand.stand
+            self._h, self._alpha = h, q[:, 2]
+            self._ctrl = position_control(q, qdot, kp=p.kp, kv=p.kv)
             self._block_start = b
         j = i - b
         return self._h[j], self._alpha[j], self._ctrl[j]
@@ -282,15 +287,28 @@ def _stats(run: RunResult) -> tuple[Stats, float]:
     return Stats.of(a - ref, tau), ref
 
 
-def make_plan(tl: Timeline, *, nthread: int = 5) -> Plan:
+def check_stand(tl: Timeline, stand: StandParams | None) -> None:
+    """Refuse a stand whose control rate differs from the timeline's (its ticks, phases
+    and cycles are counted at the timeline's rate)."""
+    rate = None if stand is None else stand.control_rate
+    if rate is not None and rate != tl.first.control_rate:
+        raise ConfigError(
+            f"stand control_rate = {rate:g} Hz differs from the timeline's "
+            f"{tl.first.control_rate:g} Hz: set control_rate in the timeline instead"
+        )
+
+
+def make_plan(tl: Timeline, *, nthread: int = 5, stand: StandParams | None = None) -> Plan:
     """No-spring runs of each phase's task (in parallel), the start spring and the
-    oracle's targets (see the module docstring)."""
+    oracle's targets (see the module docstring), on the stand description ``stand``
+    (None: the built-in one)."""
+    check_stand(tl, stand)
     scenarios = []
     for p in tl.phases:
         s = p.scenario
         dur = max(min(s.duration, ORACLE_LOG_S), s.T)
         scenarios.append(type(s)(**{**s.to_dict(), "duration": dur}))
-    stands = [Stand() for _ in scenarios]
+    stands = [Stand(params=stand) for _ in scenarios]
     runs = [require_ok(r) for r in run_batch([Job(st, s) for st, s in zip(stands, scenarios,
                                                                           strict=True)],
                                              nthread=nthread)]  # fmt: skip
@@ -340,6 +358,8 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
         raise ValueError(f"unknown policy {name!r}")
     wall = time.perf_counter()
     stand = stand or Stand()
+    check_stand(tl, stand.params)
+    sensor = stand.stand  # the estimator sees the torque sensor; energies the true torque
     esc = esc or EscConfig()
     dt, n = tl.dt, tl.n_ticks
     K = tl.first.K
@@ -397,15 +417,16 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
                     g = ff.phase_start(T=s.T, A=s.A, h0=s.h0, k_installed=k, sample=i)
                     policy.set_goal(k=g.k, alpha0=g.alpha0, settle_cycle=settle)
                     estimator = est_lib.SpringEstimator(config=est_cfg)
-            stepper.tick(row)
+            stepper.tick(row, raw=True)
             alpha, tau = float(row[_ALPHA]), float(row[_TAU])
+            tau_sensed = float(sensor.sensed(tau))
             if warnings.count or not (math.isfinite(alpha) and math.isfinite(tau)):
                 raise SimulationError(f"adapt {tl.name}, policy {name}: the simulation diverged "
                                       f"at t = {i * dt:.2f} s {warnings.first}".rstrip())
             log["alpha"][i], log["tau"][i], log["k"][i], log["alpha0"][i] = alpha, tau, k, a0
             if name in ("adaptive", "esc"):
                 if name == "adaptive":
-                    e = estimator.update(alpha=alpha, tau_motor=tau, k_installed=k,
+                    e = estimator.update(alpha=alpha, tau_motor=tau_sensed, k_installed=k,
                                          alpha0_installed=a0)  # fmt: skip
                     if e is not None and ff is not None:
                         g = ff.observe(estimate=e, k_installed=k, sample=i)
@@ -443,10 +464,12 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
 
 # -- the whole command ----------------------------------------------------------------------
 def run_timeline(tl: Timeline, *, esc: EscConfig | None = None, nthread: int = 5,
-                 policies: tuple[str, ...] = POLICIES) -> AdaptResult:  # fmt: skip
-    """The plan, then every policy in its own thread; returns the summarised result."""
+                 policies: tuple[str, ...] = POLICIES,
+                 stand: StandParams | None = None) -> AdaptResult:  # fmt: skip
+    """The plan, then every policy in its own thread, on the stand description
+    ``stand`` (None: the built-in one); returns the summarised result."""
     wall = time.perf_counter()
-    plan = make_plan(tl, nthread=nthread)
+    plan = make_plan(tl, nthread=nthread, stand=stand)
     cancel = threading.Event()
     jobs = [(p, True) for p in policies]
     if tl.spring_map is not None and "adaptive" in policies:
@@ -455,15 +478,17 @@ def run_timeline(tl: Timeline, *, esc: EscConfig | None = None, nthread: int = 5
         pool = ThreadPoolExecutor(max_workers=min(nthread, len(jobs)))
         try:
             runs = list(pool.map(lambda j: run_policy(j[0], tl, plan, esc=esc, cancel=cancel,
-                                                      use_map=j[1]), jobs))  # fmt: skip
+                                                      use_map=j[1], stand=Stand(params=stand)),
+                                 jobs))  # fmt: skip
         except BaseException:
             cancel.set()  # the other policies stop at their next check
             pool.shutdown(wait=True, cancel_futures=True)
             raise
         pool.shutdown()
     else:
-        runs = [run_policy(p, tl, plan, esc=esc, use_map=u) for p, u in jobs]
-    result = AdaptResult(tl, plan, {r.name: r for r in runs[:len(policies)]})
+        runs = [run_policy(p, tl, plan, esc=esc, use_map=u, stand=Stand(params=stand))
+                for p, u in jobs]  # fmt: skip
+    result = AdaptResult(tl, plan, {r.name: r for r in runs[:len(policies)]}, stand=stand)
     if len(runs) > len(policies):
         result.without_map = runs[-1]
     summarise(result)

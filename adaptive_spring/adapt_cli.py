@@ -14,24 +14,30 @@ from typing import Annotated
 
 import typer
 
+from adaptive_spring.log_options import StandFile
+
 
 def adapt(
     config: Annotated[Path, typer.Argument(help="timeline YAML (see configs/load_step.yaml)")],
     out: Annotated[Path | None, typer.Option(help="output folder \\[results/<name>]")] = None,
     plots: Annotated[bool, typer.Option(help="write fig_adapt.png")] = True,
     as_json: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    stand: StandFile = None,
 ) -> None:
     """Run none, fixed, adaptive, esc and oracle on a timeline whose task changes."""
     from adaptive_spring import adapt as adapt_lib
     from adaptive_spring import adapt_report
     from adaptive_spring.io import ResultDir
+    from adaptive_spring.stand_params import load_stand
     from adaptive_spring.timeline import load_timeline
 
     tl = load_timeline(config)
+    params = load_stand(stand) if stand is not None else None
+    adapt_lib.check_stand(tl, params)  # before the output folder is touched
     out_dir = out if out is not None else Path("results") / tl.name
     with ResultDir(out_dir, owned=adapt_report.is_result_file) as stage:
-        result = adapt_lib.run_timeline(tl)
-        written = adapt_report.write_results(result, stage.path, plots=plots)
+        result = adapt_lib.run_timeline(tl, stand=params)
+        written = adapt_report.write_results(result, stage.path, plots=plots, stand_file=stand)
         stage.commit()
     if as_json:
         typer.echo(json.dumps(result.to_json(), indent=2))

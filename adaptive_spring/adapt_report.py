@@ -16,8 +16,9 @@ replaces ``results/<name>/`` as a whole (``ADAPT_RESULT_FILES`` are its own entr
   ``table.md`` ends with a table of them.
 - ``fig_adapt.png``: alpha0 (and k, adjustable mechanism) against time per policy with
   the oracle's, and the total energy per cycle against the cycle index.
-- ``metadata.json``: config and its hash, versions, git commit, model hash, conventions,
-  the plan (start spring, oracle targets), settings, timing.
+- ``metadata.json``: config and its hash, versions, git commit, model hash, the stand
+  (its file, hash and parameters), conventions, the plan (start spring, oracle targets),
+  settings, timing.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from adaptive_spring.experiment import conventions
 from adaptive_spring.io import atomic_write, atomic_write_with
 from adaptive_spring.model import model_hash, model_path
 from adaptive_spring.report import _csv_cell, _fmt, git_commit, versions
+from adaptive_spring.stand_params import stand_record
 
 CYCLE_COLUMNS = ("policy", "phase", "cycle", "t_start", "E_knee", "E_adjust", "E_total", "k",
                  "alpha0", "t_end", "P_total", "range_limited", "alpha0_needed")  # fmt: skip
@@ -112,7 +114,7 @@ def table_md(result: AdaptResult) -> str:
     return "\n".join(out) + "\n"
 
 
-def metadata(result: AdaptResult, *, esc: EscConfig) -> dict:
+def metadata(result: AdaptResult, *, esc: EscConfig, stand_file: Path | None = None) -> dict:
     tl, plan = result.timeline, result.plan
     return {
         "name": tl.name,
@@ -123,7 +125,8 @@ def metadata(result: AdaptResult, *, esc: EscConfig) -> dict:
         "git_commit": git_commit(),
         "model_file": str(model_path()),
         "model_sha256": model_hash(),
-        "conventions": conventions(tl.first),
+        "stand": stand_record(result.stand, path=stand_file),
+        "conventions": conventions(tl.first, stand=result.stand),
         "reference": "h = h0(t) + A(t)*sin(phi(t)), phi' = 2*pi/T(t); A, h0 and 2*pi/T "
                      f"change along a smoothstep over blend = {tl.blend:g} s after each phase "
                      "start; the mass changes at the first tick of a phase",
@@ -205,15 +208,17 @@ def draw(result: AdaptResult, path: Path) -> None:
 
 
 def write_results(result: AdaptResult, out_dir: Path, *, esc: EscConfig | None = None,
-                  plots: bool = True) -> list[Path]:  # fmt: skip
-    """Write every result file into ``out_dir``; returns their paths."""
+                  plots: bool = True, stand_file: Path | None = None) -> list[Path]:  # fmt: skip
+    """Write every result file into ``out_dir``; returns their paths. ``stand_file``:
+    the stand file ``result.stand`` was read from (metadata)."""
     out_dir = Path(out_dir)
     esc = esc or EscConfig()
     files = {
         "cycles.csv": _csv(result.cycles, CYCLE_COLUMNS),
         "table.csv": _csv(table_rows(result), table_columns(result)),
         "table.md": table_md(result),
-        "metadata.json": json.dumps(metadata(result, esc=esc), indent=2) + "\n",
+        "metadata.json": json.dumps(metadata(result, esc=esc, stand_file=stand_file),
+                                    indent=2) + "\n",
     }
     written = []
     for name, text in files.items():

@@ -30,6 +30,7 @@ from typer.exceptions import TyperException
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 from adaptive_spring.errors import AspringError, clip  # noqa: E402
+from adaptive_spring.log_options import StandFile  # noqa: E402
 from adaptive_spring.plotworker import PlotWorker  # noqa: E402
 from adaptive_spring.scenario import scenario_options  # noqa: E402
 
@@ -70,19 +71,21 @@ def sweep(
     yes: Annotated[
         bool, typer.Option("--yes", help="run a sweep of more than 100000 scenarios")
     ] = False,
+    stand: StandFile = None,
     *,
     scenario: dict,  # scenario fields given on the command line: they override the config
 ) -> None:
     """Run every scenario: baseline, closed-form fit, spring re-run, refinement, table.
 
-    Scenario options (--m, --T, --timestep, ...) override that field in every scenario.
-    Each finished scenario is stored in <out>.store/ at once: a re-run computes only the
-    scenarios not stored yet (--fresh: all of them)."""
+    Scenario options (--m, --T, --timestep, ...) override that field in every scenario;
+    --stand replaces the config's stand: file. Each finished scenario is stored in
+    <out>.store/ at once: a re-run computes only the scenarios not stored yet (--fresh: all
+    of them)."""
     # Fork the plot worker first, so matplotlib loads beside MuJoCo and the simulations.
     plotter = PlotWorker.start(preload="adaptive_spring.plots:warm_up") if plots else None
     try:
         _sweep(config, out, check, rtol, threads, quiet, plotter, scenario,
-               fresh=fresh, logs=logs, yes=yes)  # fmt: skip
+               fresh=fresh, logs=logs, yes=yes, stand=stand)  # fmt: skip
     finally:
         if plotter is not None:
             plotter.close()
@@ -101,6 +104,7 @@ def _sweep(
     fresh: bool,
     logs: str | None,
     yes: bool,
+    stand: Path | None = None,
 ) -> None:
     from adaptive_spring.config import load_config
     from adaptive_spring.io import ResultDir
@@ -113,6 +117,7 @@ def _sweep(
         write_results,
         write_run,
     )
+    from adaptive_spring.stand_params import load_stand
     from adaptive_spring.store import Store
     from adaptive_spring.sweep import LOGS_DEFAULT_LIMIT, log_policy, run_stored
 
@@ -129,6 +134,8 @@ def _sweep(
             f"{config}: springs: the spring-grid landscape is not run by `aspring sweep` yet; "
             "use adaptive_spring.landscape.run_landscape (see ARCHITECTURE.md)"
         )
+    stand_file = stand if stand is not None else cfg.stand  # the option wins
+    params = load_stand(stand_file) if stand_file is not None else None
     n = len(cfg.scenarios)
     policy = log_policy(logs, n)
     figures = plotter is not None and n <= LOGS_DEFAULT_LIMIT  # per-scenario panels
@@ -142,7 +149,7 @@ def _sweep(
                 cfg, store, fresh=fresh, spool="all" if figures else policy, write_log=write_run,
                 yes=yes,
                 progress=None if quiet else _err, nthread=threads,
-                tty=not quiet and sys.stderr.isatty(),
+                tty=not quiet and sys.stderr.isatty(), stand=params,
             )  # fmt: skip
             if not quiet and done.reused:
                 _err(f"reused {done.reused} stored scenario(s), computed {done.computed}")
@@ -150,6 +157,7 @@ def _sweep(
             written = write_results(
                 cfg, done.rows, done.keys, store, stage.path, logs=policy, figures=figures,
                 wall_s=time.perf_counter() - t0, store_info=info, plotter=plotter,
+                stand=params, stand_file=stand_file,
             )  # fmt: skip
         except BaseException:
             if plotter is not None:  # stop drawing before the staging folder goes
@@ -214,22 +222,27 @@ def simulate(
     k: Annotated[float, typer.Option("--k", help="knee spring stiffness, N*m/rad")] = 0.0,
     ref: Annotated[float, typer.Option("--ref", help="spring equilibrium alpha0, rad")] = 0.0,
     as_json: Annotated[bool, typer.Option("--json", help="print a JSON summary")] = False,
+    stand: StandFile = None,
     *,
     scenario,  # noqa: ANN001  (a validated Scenario from the schema's options)
 ) -> None:
     """One run of a scenario, with an optional knee spring; writes a log CSV at the control
-    rate (100 Hz)."""
+    rate (100 Hz, or the stand's)."""
     from adaptive_spring.experiment import require_ok, run
     from adaptive_spring.model import Stand
     from adaptive_spring.report import write_run
     from adaptive_spring.scenario import check_number
+    from adaptive_spring.stand_params import load_stand, stand_record
 
     check_number(k, name="--k", bound="nonnegative")
     check_number(ref, name="--ref")
     _check_out_file(out)
-    result = require_ok(run(Stand(), scenario, k=k, ref=ref))
+    params = load_stand(stand) if stand is not None else None
+    result = require_ok(run(Stand(params=params), scenario, k=k, ref=ref))
     write_run(result, out)
     summary = {**result.summary(), "log": str(out)}
+    if stand is not None:
+        summary["stand"] = stand_record(params, path=stand)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     else:

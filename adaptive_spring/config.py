@@ -17,10 +17,14 @@ Schema (every key optional except ``name``; unknown keys are errors)::
     springs:                     # a spring grid: every listed spring, every scenario
       k: [0.5, 1.0, 1.5]         # N*m/rad, each >= 0
       alpha0: [-0.4, -0.3]       # rad
+    stand: my_stand.yaml         # a stand description (stand_params), relative to this file
 
 ``plots.map`` names two distinct grid axes, both listed in ``grid``; without it the
 maps use the two grid axes with the most values (ties in schema order, then put in
-schema order). It needs a grid. ``springs`` lists the stiffnesses and rest angles of a
+schema order). It needs a grid. ``stand`` names a stand file
+(``stand_params.load_stand`` reads it; the sweep's ``--stand`` option replaces it);
+``load_config`` resolves a relative path against the config file's folder.
+``springs`` lists the stiffnesses and rest angles of a
 spring grid (``landscape.run_landscape``): at least one value each, finite, ``k >= 0``,
 at most ``MAX_SPRINGS`` springs (``len(k) * len(alpha0)``).
 
@@ -52,7 +56,7 @@ import json
 import math
 import re
 import reprlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -125,6 +129,7 @@ def sweep_model(schema: Schema = SCHEMA) -> type[BaseModel]:
         refine: bool = True
         plots: PlotsFile | None = None
         springs: SpringsFile | None = None
+        stand: str | None = Field(default=None, min_length=1, max_length=4096)
 
     return SweepFile
 
@@ -136,7 +141,9 @@ class SweepConfig:
     grid: axis -> values of a grid config, in config order (empty for variants).
     base: every scenario field's base value (the config's ``base`` over the defaults).
     map_axes: the heat maps' (x, y) axes of a grid config, None for variants or a
-    grid of one axis. springs: the spring grid, or None.
+    grid of one axis. springs: the spring grid, or None. stand: the stand file the
+    config names (relative to the config file's folder once ``load_config`` read it),
+    or None.
     """
 
     name: str
@@ -150,6 +157,7 @@ class SweepConfig:
     base: dict = field(default_factory=dict)
     map_axes: tuple[str, str] | None = None
     springs: SpringGrid | None = None
+    stand: Path | None = None
 
     @property
     def hash(self) -> str:
@@ -274,6 +282,7 @@ def parse_config(
         base={**schema.defaults(), **base, **overrides},
         map_axes=_map_axes(cfg.plots, grid, source, schema),
         springs=_springs(cfg.springs, source),
+        stand=None if cfg.stand is None else Path(cfg.stand),
     )  # fmt: skip
 
 
@@ -466,4 +475,7 @@ def load_config(path: Path | str, *, overrides: dict | None = None) -> SweepConf
     ``overrides``: see parse_config."""
     from adaptive_spring.io import read_text
 
-    return load_text(read_text(path, what="config"), source=str(path), overrides=overrides)
+    cfg = load_text(read_text(path, what="config"), source=str(path), overrides=overrides)
+    if cfg.stand is not None and not cfg.stand.is_absolute():
+        cfg = replace(cfg, stand=Path(path).parent / cfg.stand)
+    return cfg

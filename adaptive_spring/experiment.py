@@ -174,6 +174,7 @@ class RunResult:
             "scenario": s.to_dict(),
             "units": LOG_UNITS,
             "conventions": conventions(s, stand=self.stand),
+            **({"stand": self.stand.to_dict()} if self.stand is not None else {}),
         }
 
 

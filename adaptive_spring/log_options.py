@@ -1,9 +1,12 @@
 """The log-reading options shared by every command that reads a log (``aspring fit``,
 ``aspring replay``): one definition, as ``Annotated`` Typer option types, and
-:func:`read_options` to pass them on to :func:`adaptive_spring.logs.read_log`."""
+:func:`read_options` to pass them on to :func:`adaptive_spring.logs.read_log`; and
+``StandFile``, the ``--stand`` option of every command that simulates the stand (the
+stand description a log comes from, ``adaptive_spring.stand_params``)."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
@@ -19,6 +22,13 @@ VelocityCol = Annotated[
 ]
 Dt = Annotated[
     float | None, typer.Option(help="sample period, s, for a log without a time column")
+]
+StandFile = Annotated[
+    Path | None,
+    typer.Option(
+        "--stand",
+        help="stand description YAML (see configs/stand_example.yaml) \\[the built-in stand]",
+    ),
 ]
 NegateTorque = Annotated[
     bool, typer.Option("--negate-torque", help="the log's torque has the opposite sign")

@@ -39,6 +39,7 @@ from adaptive_spring.experiment import LOG_COLUMNS, RunResult, conventions
 from adaptive_spring.io import _link_or_copy, atomic_write, csv_lines, read_text
 from adaptive_spring.model import model_hash, model_path
 from adaptive_spring.plotworker import PlotWorker
+from adaptive_spring.stand_params import StandParams, stand_record
 from adaptive_spring.store import Store
 from adaptive_spring.sweep import TABLE_COLUMNS
 
@@ -157,7 +158,10 @@ def versions() -> dict:
     return out
 
 
-def metadata(cfg: SweepConfig, *, wall_s: float, store: dict) -> dict:
+def metadata(
+    cfg: SweepConfig, *, wall_s: float, store: dict, stand: StandParams | None = None,
+    stand_file: Path | None = None,
+) -> dict:  # fmt: skip
     first = cfg.scenarios[0]
     return {
         "name": cfg.name,
@@ -168,7 +172,8 @@ def metadata(cfg: SweepConfig, *, wall_s: float, store: dict) -> dict:
         "git_commit": git_commit(),
         "model_file": str(model_path()),
         "model_sha256": model_hash(),
-        "conventions": conventions(first),
+        "stand": stand_record(stand, path=stand_file),
+        "conventions": conventions(first, stand=stand),
         "scenarios": [
             {"label": label, **s.to_dict(), "warmup_s": s.warmup}
             for label, s in zip(cfg.labels, cfg.scenarios, strict=True)
@@ -236,14 +241,15 @@ def stored_cases(cfg: SweepConfig, rows: list[dict], keys: list[str], store: Sto
 def write_results(
     cfg: SweepConfig, rows: list[dict], keys: list[str], store: Store, out_dir: Path, *,
     logs: str, figures: bool, wall_s: float, store_info: dict,
-    plotter: PlotWorker | None = None,
+    plotter: PlotWorker | None = None, stand: StandParams | None = None,
+    stand_file: Path | None = None,
 ) -> list[Path]:  # fmt: skip
     """Write every result file into ``out_dir`` (a ``ResultDir`` staging folder, in the
     CLI) from the stored rows (``rows[i]`` is scenario ``i``, key ``keys[i]``); returns
     their paths. ``logs`` ("all", "failed", "none") picks the scenarios whose spooled
     logs are linked into ``logs/``. ``figures`` and ``plotter`` (a started
     ``PlotWorker``): draw the PNGs from the spooled logs while this process writes the
-    rest."""
+    rest. ``stand``, ``stand_file``: the stand description and its file (metadata)."""
     out_dir = Path(out_dir)
     written = []
     if logs != "none":
@@ -273,7 +279,7 @@ def write_results(
         f"aspring sweep {cfg.name}: Joule energy (K = {cfg.scenarios[0].K}) over "
         "whole cycles of a 10 s log at 100 Hz, MuJoCo twin."
     )
-    meta = metadata(cfg, wall_s=wall_s, store=store_info)
+    meta = metadata(cfg, wall_s=wall_s, store=store_info, stand=stand, stand_file=stand_file)
     for name, data in (
         ("table.md", table_md(rows)),
         ("table.tex", table_tex(rows, caption=caption)),

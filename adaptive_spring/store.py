@@ -12,9 +12,10 @@ leaves nothing behind.
 
 Key (``scenario_key``): SHA-256 of the canonical JSON of every input that changes a
 scenario's row: all scenario fields (``Scenario.to_dict``: motion, mass, numerics),
-the spring stages (``refine``), the model file's SHA-256, the versions of aspring and
-mujoco, and ``STORE_FORMAT``. The label is not part of it (the table's label comes
-from the config), so a scenario listed twice is computed once.
+the spring stages (``refine``), the model file's SHA-256, the stand description's hash
+where one other than the built-in stand is given (``stand_params.stand_hash``), the
+versions of aspring and mujoco, and ``STORE_FORMAT``. The label is not part of it
+(the table's label comes from the config), so a scenario listed twice is computed once.
 
 Writes: only the sweep's driver thread writes, one transaction per finished scenario
 (``INSERT OR REPLACE`` on the primary key: never a duplicate row). WAL with
@@ -36,6 +37,7 @@ import mujoco
 from adaptive_spring.errors import InputError
 from adaptive_spring.model import model_hash
 from adaptive_spring.scenario import Scenario
+from adaptive_spring.stand_params import StandParams, default_stand, stand_hash
 
 STORE_FORMAT = 1  # bump when a row's meaning changes
 
@@ -47,15 +49,20 @@ def _aspring_version() -> str:
         return "unknown"
 
 
-def key_context(*, refine: bool) -> dict:
-    """The inputs shared by every scenario of a sweep (part of each key)."""
-    return {
+def key_context(*, refine: bool, stand: StandParams | None = None) -> dict:
+    """The inputs shared by every scenario of a sweep (part of each key). The built-in
+    stand (None, or parameters equal to it) adds nothing, so its keys are those of a
+    sweep without a stand file."""
+    ctx = {
         "format": STORE_FORMAT,
         "refine": bool(refine),
         "model_sha256": model_hash(),
         "aspring": _aspring_version(),
         "mujoco": mujoco.__version__,
     }
+    if stand is not None and stand != default_stand():
+        ctx["stand_sha256"] = stand_hash(stand)
+    return ctx
 
 
 def scenario_key(scenario: Scenario, context: dict) -> str:

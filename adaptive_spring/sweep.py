@@ -41,6 +41,7 @@ from adaptive_spring.errors import AspringError, clip
 from adaptive_spring.experiment import Job, RunResult, Scenario, run_batch
 from adaptive_spring.fit import SpringFit, fit_spring
 from adaptive_spring.model import Stand
+from adaptive_spring.stand_params import StandParams
 from adaptive_spring.store import Store, key_context, scenario_key
 
 TABLE_COLUMNS = (
@@ -180,6 +181,7 @@ def drive(
     nthread: int | None = None,
     tty: bool = False,
     finish: Callable[[int, ScenarioOutcome], None] | None = None,
+    stand: StandParams | None = None,
 ) -> float:
     """Run the scenarios ``cfg.scenarios[i]`` for ``i`` in ``indices``, ``nthread`` at a
     time (default: one per core; MuJoCo releases the GIL while it steps), each with
@@ -190,7 +192,8 @@ def drive(
     each scenario finishes, in completion order. At most ``2 * nthread`` scenarios are
     queued or running at any time and nothing is kept here once ``on_outcome`` has
     returned, so memory does not grow with the grid. Failed scenarios get status
-    "failed" and a reason; the sweep goes on. Returns the wall time, s.
+    "failed" and a reason; the sweep goes on. ``stand``: the stand description every
+    model gets (None: the built-in stand). Returns the wall time, s.
     """
     say = progress or (lambda _msg: None)
     nthread = max(1, (os.cpu_count() or 1) if not nthread else nthread)
@@ -199,7 +202,7 @@ def drive(
     workers = max(1, min(nthread, todo))
     stands: queue.SimpleQueue[Stand] = queue.SimpleQueue()
     for _ in range(workers):
-        stands.put(Stand())
+        stands.put(Stand(params=stand))
     lock = threading.Lock()
     cancel = threading.Event()
     t0 = time.perf_counter()
@@ -270,6 +273,7 @@ def run_sweep(
     *,
     progress: Callable[[str], None] | None = None,
     nthread: int | None = None,
+    stand: StandParams | None = None,
 ) -> list[ScenarioOutcome]:
     """Run every scenario of a sweep in memory (``drive`` over all of them) and return
     the outcomes, logs included, in config order. For library use on small sweeps; the
@@ -279,7 +283,8 @@ def run_sweep(
     def keep(i: int, o: ScenarioOutcome) -> None:
         out[i] = o
 
-    drive(cfg, list(range(len(cfg.scenarios))), keep, progress=progress, nthread=nthread)
+    drive(cfg, list(range(len(cfg.scenarios))), keep, progress=progress, nthread=nthread,
+          stand=stand)  # fmt: skip
     return out  # type: ignore[return-value]
 
 
@@ -334,7 +339,7 @@ def physics_steps(s: Scenario) -> int:
     return round((s.warmup + s.duration) * s.control_rate) * s.steps_per_tick
 
 
-def calibrate(scenario: Scenario) -> float:
+def calibrate(scenario: Scenario, *, stand: StandParams | None = None) -> float:
     """Physics steps per second of one thread on this machine, from a run of one or two
     periods of ``scenario``'s model (at its timestep, or at a tenth of the control
     period where that is finer: the cost of a step hardly depends on its length, and a
@@ -342,9 +347,9 @@ def calibrate(scenario: Scenario) -> float:
     ts = scenario.timestep if scenario.steps_per_tick <= 10 else 0.1 / scenario.control_rate
     short = replace(scenario, duration=max(scenario.T, min(scenario.duration, 1.0)),
                     warmup_min=0.0, timestep=ts)  # fmt: skip
-    stand = Stand()  # compiling the model is not stepping
+    model = Stand(params=stand)  # compiling the model is not stepping
     t = time.perf_counter()
-    run_batch([Job(stand, short)])
+    run_batch([Job(model, short)])
     wall = time.perf_counter() - t
     return physics_steps(short) / wall if wall > 0 else float("inf")
 
@@ -373,6 +378,7 @@ def run_stored(
     progress: Callable[[str], None] | None = None,
     nthread: int | None = None,
     tty: bool = False,
+    stand: StandParams | None = None,
 ) -> StoredSweep:
     """Run the scenarios of ``cfg`` whose key the store lacks (all of them with
     ``fresh``), store each row as it finishes (only this thread writes the store), and
@@ -384,7 +390,8 @@ def run_stored(
     ``write_log`` no logs are kept. A key listed twice is computed once. Before starting,
     says the number of scenarios and simulated seconds, how many are stored, and an
     estimated wall time (``calibrate``); above ``REFUSE_ABOVE`` scenarios it refuses
-    without ``yes``.
+    without ``yes``. ``stand``: the stand description (None: the built-in one); it is
+    part of every key, so a store never mixes stands.
     """
     say = progress or (lambda _msg: None)
     n = len(cfg.scenarios)
@@ -392,7 +399,7 @@ def run_stored(
         raise AspringError(
             f"{n} scenarios is more than {REFUSE_ABOVE}: add --yes to run a sweep this large"
         )
-    ctx = key_context(refine=cfg.refine)
+    ctx = key_context(refine=cfg.refine, stand=stand)
     keys = [scenario_key(s, ctx) for s in cfg.scenarios]
     first: dict[str, int] = {}
     for i, k in enumerate(keys):
@@ -410,7 +417,7 @@ def run_stored(
     workers = max(1, min((os.cpu_count() or 1) if not nthread else nthread, max(len(todo), 1)))
     estimate = ""
     if todo:
-        rate = calibrate(cfg.scenarios[todo[0]])
+        rate = calibrate(cfg.scenarios[todo[0]], stand=stand)
         steps = sum(runs * physics_steps(cfg.scenarios[i]) for i in todo)
         estimate = f", estimated {steps / rate / workers:.3g} s on {workers} thread(s)"
     say(
@@ -432,7 +439,8 @@ def run_stored(
 
     wall = 0.0
     if todo:
-        wall = drive(cfg, todo, keep, progress=progress, nthread=nthread, tty=tty, finish=finish)
+        wall = drive(cfg, todo, keep, progress=progress, nthread=nthread, tty=tty, finish=finish,
+                     stand=stand)  # fmt: skip
     got = store.get_many(first)
     rows = []
     for label, k in zip(cfg.labels, keys, strict=True):

@@ -22,6 +22,7 @@ import typer
 from adaptive_spring.bench import protocol as P
 from adaptive_spring.bench.protocol import BenchError
 from adaptive_spring.errors import clip
+from adaptive_spring.log_options import StandFile
 from adaptive_spring.scenario import Scenario, scenario_options
 
 SIM_FIELDS = ("m", "T", "A", "h0")  # the task; the stand keeps the default numerics
@@ -116,6 +117,7 @@ def sim(
     hold: Annotated[bool, typer.Option(
         "--hold", help="stand still after the warm-up until the first client is heard "
         "(its clock then starts)")] = False,
+    stand: StandFile = None,
     *,
     scenario: Scenario,  # from the schema's options (--m, --T, --A, --h0), validated
 ) -> None:
@@ -144,15 +146,20 @@ def sim(
         if spring_k is None and tl.spring.k is not None:
             spring_k = tl.spring.k
         k_writable = k_writable or tl.spring.adjustable_k
+    params = None
+    if stand is not None:
+        from adaptive_spring.stand_params import load_stand
+
+        params = load_stand(stand)
     key = _key(key_file)
     _sigterm_as_interrupt()
-    stand = SimStand(listen=listen, scenario=scenario, speed=speed,
+    sim_stand = SimStand(listen=listen, scenario=scenario, speed=speed,
                      spring_k=0.0 if spring_k is None else spring_k,
                      k_writable=k_writable, spring_ref=spring_ref, key=key,
                      ids=(sysid, compid), schedule=tl, noise=(noise_alpha, noise_tau),
                      noise_seed=noise_seed, friction=friction, damping=damping,
-                     hold=hold)
-    stand.run(seconds=seconds)
+                     hold=hold, stand=params)
+    sim_stand.run(seconds=seconds)
 
 
 @bench_app.command()

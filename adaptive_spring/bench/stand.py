@@ -53,6 +53,10 @@ Semantics:
   twin itself is not disturbed. ``friction`` is knee Coulomb friction, N*m (MuJoCo's
   ``dof_frictionloss``), ``damping`` viscous knee friction, N*m*s/rad
   (``dof_damping``): the motor has to overcome them, so they show in tau_motor.
+- Stand description (``stand``, ``bench sim --stand FILE``): a ``StandParams`` applied
+  to the twin (``stand_params``): its masses, friction, gains, control rate, sampling
+  instant and torque sensor (the telemetry's tau_motor is the sensor's reading). Knee
+  friction then comes from it, not from ``friction``/``damping`` (both must be 0).
 - The stand logs one line per event on stderr (``sim: ...``), e.g. every PARAM_SET
   received and its outcome, so a test can tell what reached the stand.
 """
@@ -75,6 +79,7 @@ from adaptive_spring.errors import ConfigError
 
 if TYPE_CHECKING:
     from adaptive_spring.experiment import Scenario
+    from adaptive_spring.stand_params import StandParams
     from adaptive_spring.timeline import Timeline
 
 FAULT_TRACKING_M = 0.1  # |h - h_ref| beyond this is a fault (2x the largest amplitude)
@@ -113,6 +118,7 @@ class SimStand:
         friction: float = 0.0,
         damping: float = 0.0,
         hold: bool = False,
+        stand: StandParams | None = None,
     ) -> None:
         from adaptive_spring.experiment import COLUMN_INDEX, Stepper
         from adaptive_spring.model import Stand
@@ -151,23 +157,29 @@ class SimStand:
         self.schedule = schedule
         self.noise = noise
         self.rng = np.random.default_rng(noise_seed)
-        stand = Stand()
-        stand.model.dof_frictionloss[stand.knee_dof] = friction
-        stand.model.dof_damping[stand.knee_dof] = damping
+        if stand is not None and (friction or damping):
+            raise ConfigError("--friction/--damping: the stand file sets the knee's friction "
+                              "(knee_frictionloss, knee_damping); give it there")  # fmt: skip
+        params = stand
+        stand = Stand(params=params)
+        if params is None:
+            stand.model.dof_frictionloss[stand.knee_dof] = friction
+            stand.model.dof_damping[stand.knee_dof] = damping
         self._starts: dict[int, int] = {}
         if schedule is None:
             self.stepper = Stepper(stand, scenario, k=self.params["SPR_K"], ref=self.ref)
         else:
-            from adaptive_spring.adapt import TimelineStepper
+            from adaptive_spring.adapt import TimelineStepper, check_stand
 
+            check_stand(schedule, params)
             self.stepper = TimelineStepper(stand, schedule, k=self.params["SPR_K"],
                                            ref=self.ref)
-            self._starts = {round(p.start * scenario.control_rate): p.index
+            self._starts = {round(p.start * self.stepper.scenario.control_rate): p.index
                             for p in schedule.phases[1:]}
         for _ in range(self.stepper.n_warm):  # sampled, so a divergence shows at once
             if self._check(self.stepper.tick()):
                 break
-        self.dt = 1.0 / scenario.control_rate
+        self.dt = 1.0 / self.stepper.scenario.control_rate  # the stand's rate, where it has one
         self.link = Link(listen, role="stand", ids=ids, key=key, on_event=self._event)
         self.stats = SimStats()
         self._tel_acc = 1.0  # send the first tick
