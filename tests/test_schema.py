@@ -48,7 +48,7 @@ def test_simulate_options_are_the_schema_fields_with_their_defaults_and_units():
         assert f.help in p.help and f.unit in p.help
     # the options users already have keep their names
     assert {"--m", "--T", "--A", "--h0", "--duration", "--timestep", "--integrator"} <= set(opts)
-    assert set(opts) - {f.option for f in FIELDS} == {"--out", "--k", "--ref", "--json"}
+    assert set(opts) - {f.option for f in FIELDS} == {"--out", "--k", "--ref", "--json", "--stand"}
 
 
 # -- a test-only copy of the table with one more field -----------------------------------
