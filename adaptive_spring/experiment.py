@@ -25,7 +25,7 @@ values when none was applied) also sets, per run:
 - the PD gains in ``ctrl = q_ref + (kv/kp)*qdot_ref``;
 - the sampling instant: ``before`` takes sample ``i`` from the last physics step before
   the update at ``t_i`` (one step earlier, with the previous reference), still stamped
-  ``t_i``; the warm-up then ends one step later than its last sample;
+  ``t_i`` (so sample 0 is the warm-up's last physics step);
 - the torque sensor: the logged ``tau_motor`` is ``torque_scale*tau + torque_offset``,
   tau the actuator's true torque; ``E`` and ``P`` are computed from the true torque at
   the sample instants.
