@@ -33,6 +33,11 @@ needs a recompile):
   the built-in frictionless contact (``condim`` 1); above 0 the contact gets tangential
   friction (``condim`` 3, ``geom_friction`` of foot and ground both set to it, since
   MuJoCo takes the larger of the two).
+- ``foot_radius``: the radius of the foot's contact sphere, ``geom_size``. A sphere that
+  sticks rolls, so its centre moves by ``r`` times the shin's rotation; a small radius is
+  a foot that pivots on one point (the authors' Gazebo foot is a mesh that pivots on its
+  vertices). The base body is raised with it (``body_pos``), so the hip-to-foot-centre
+  distance stays ``0.105 m + h``; ``geom_rbound`` and ``geom_aabb`` follow.
 - ``kp``, ``kv``: the PD gains of the three position actuators
   (``actuator_gainprm``/``actuator_biasprm``); the reference's velocity feed-forward
   ``ctrl = q_ref + (kv/kp)*qdot_ref`` uses the same gains (``experiment.references``).
@@ -97,6 +102,10 @@ def _foot_friction(m: mujoco.MjModel) -> float:
     if max(m.geom_condim[foot], m.geom_condim[ground]) == 1:
         return 0.0  # condim 1: MuJoCo's frictionless contact, whatever geom_friction holds
     return float(max(m.geom_friction[foot][0], m.geom_friction[ground][0]))
+
+
+def _foot_radius(m: mujoco.MjModel) -> float:
+    return float(m.geom_size[m.geom("foot").id][0])
 
 
 def _kp(m: mujoco.MjModel) -> float:
@@ -189,6 +198,8 @@ FIELDS: tuple[StandField, ...] = (
                _dof("slider", "dof_frictionloss"), 0.0, 500.0),
     StandField("foot_friction", "1", "foot-ground friction coefficient (0: frictionless)",
                _foot_friction, 0.0, 2.0),
+    StandField("foot_radius", "m", "radius of the foot's contact sphere (rolls when it sticks)",
+               _foot_radius, 1e-4, 0.1),
     StandField("kp", "N*m/rad", "PD proportional gain of the three joints", _kp, 1.0, 1e5),
     StandField("kv", "N*m*s/rad", "PD derivative gain of the three joints", _kv, 0.0, 1e3),
     StandField("control_rate", "Hz", "controller's reference update and sampling rate "
@@ -227,6 +238,7 @@ class StandParams:
     slider_damping: float
     slider_frictionloss: float
     foot_friction: float
+    foot_radius: float
     kp: float
     kv: float
     control_rate: float | None
@@ -363,6 +375,8 @@ def apply_stand(
     knee = float(-c.body_pos[c.body("shin").id][2])  # hip pitch axis to knee axis
     foot, ground = m.geom("foot").id, m.geom("ground").id
     contact_friction = c.geom_friction[[foot, ground]].copy()
+    base_body = c.body("base").id
+    radius0, base_z0 = float(c.geom_size[foot][0]), float(c.body_pos[base_body][2])
     for name, mass, com in (("hip", params.hip_mass, None), ("thigh", params.thigh_mass,
                             params.thigh_com), ("shin", params.shin_mass, params.shin_com),
                             ("foot", params.foot_mass, None)):  # fmt: skip
@@ -398,6 +412,11 @@ def apply_stand(
         m.geom_friction[foot, 0] = m.geom_friction[ground, 0] = params.foot_friction
     else:  # frictionless, as built in
         m.geom_condim[foot], m.geom_condim[ground] = 1, 1
+    r = params.foot_radius  # the hip stays 0.105 m + h above the foot's centre
+    m.geom_size[foot, 0] = r
+    m.geom_rbound[foot] = r
+    m.geom_aabb[foot, 3:] = r
+    m.body_pos[base_body, 2] = base_z0 - radius0 + r
     act = np.array([m.actuator(j).id for j in JOINTS])
     m.actuator_gainprm[act, 0] = params.kp
     m.actuator_biasprm[act, 1] = -params.kp
