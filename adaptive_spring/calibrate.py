@@ -46,12 +46,12 @@ non-smooth on finer scales), stepping inwards at a bound; all candidate stands o
 Jacobian go to the twin as one batch (``experiment.run_batch``, ``nthread`` threads).
 
 Identifiability, at the optimum (:func:`uncertainty`): the covariance
-``s2 * pinv(J^T J)`` with ``s2 = sum(r**2)/(m - n)`` (model error dominates, so the
-residual scale is estimated), the standard deviations and correlations of the
-parameters in their own units. A parameter is *not determined* when its standard
-deviation exceeds half its range or its direction in ``J`` is degenerate (singular value
-below ``1e-6`` of the largest); it is *at a bound* when it ends within 0.1 % of the range
-from one. Both are reported as warnings, never silently.
+``s2 * pinv(J^T J)`` with ``s2 = sum(r**2)/(blocks - n)`` (model error dominates, so
+the residual scale is estimated; each block counts as one measurement), the standard
+deviations and correlations of the parameters in their own units. A parameter is *not
+determined* when its standard deviation exceeds half its range or its direction in ``J``
+is degenerate (singular value below ``1e-6`` of the largest); it is *at a bound* when it
+ends within 0.1 % of the range from one. Both are reported as warnings, never silently.
 
 Errors are :class:`~adaptive_spring.errors.ConfigError` (or ``LogError``,
 ``InputError``) with one line naming the file, the log and the field.
@@ -75,7 +75,7 @@ from adaptive_spring.errors import ConfigError, LogError, SimulationError, clip
 from adaptive_spring.fit import fit_spring
 from adaptive_spring.logs import GAZEBO_HEADER, Log, read_log
 from adaptive_spring.scenario import MAX_NAME, SAFE_NAME, SCHEMA, Scenario
-from adaptive_spring.stand_params import BY_NAME, StandParams, default_stand, load_stand
+from adaptive_spring.stand_params import BY_NAME, StandParams, load_stand
 from adaptive_spring.trajectory import knee_angle_to_distance
 
 BLOCKS = ("torque", "angle", "position", "k", "alpha0")
@@ -619,7 +619,7 @@ class Twin:
             batch.append(ex.Job(st, sc, k=k, ref=a0))
         results = ex.run_batch(batch, nthread=self.nthread)
         self.runs += len(batch)
-        for r, (params, sc, _, _) in zip(results, jobs, strict=True):
+        for r, (_, sc, _, _) in zip(results, jobs, strict=True):
             if r.status != "ok":
                 raise SimulationError(
                     f"the twin diverged for m={sc.m:g}, T={sc.T:g}, A={sc.A:g}, h0={sc.h0:g} "
@@ -672,12 +672,18 @@ def residuals(twin: TwinRun, target: Target, *, weights: dict) -> np.ndarray:
                                 ("position", twin.position, target.position)):  # fmt: skip
         if theirs is None or not weights[block]:
             continue
-        parts.append(weights[block] * (mine.mean - theirs.mean) / (target.sem(block) * math.sqrt(nb)))
+        scale = target.sem(block) * math.sqrt(nb)
+        parts.append(weights[block] * (mine.mean - theirs.mean) / scale)
     for block, mine, theirs in (("k", twin.k, target.fit["k"]),
                                 ("alpha0", twin.alpha0, target.fit["alpha0"])):  # fmt: skip
         if weights[block]:
             parts.append(np.array([weights[block] * (mine - theirs) / target.sem(block)]))
     return np.concatenate(parts)
+
+
+def block_count(target: Target, *, weights: dict) -> int:
+    """Blocks in the log's residual vector (``residuals``): each counts as one measurement."""
+    return sum(1 for b in BLOCKS if weights[b] and (b != "position" or target.position is not None))
 
 
 def errors(twin: TwinRun, target: Target) -> dict:
@@ -734,18 +740,21 @@ class CalibrationResult:
 
 
 def uncertainty(
-    jac: np.ndarray, res: np.ndarray, unknowns: tuple[Unknown, ...], x: np.ndarray
+    jac: np.ndarray, res: np.ndarray, unknowns: tuple[Unknown, ...], x: np.ndarray,
+    *, blocks: int,
 ) -> tuple[list[ParamEstimate], np.ndarray, list[str]]:
     """Estimates, correlation (n, n) and warnings from the Jacobian at the optimum.
 
     Args:
       jac: (m, n) d(residual)/d(scaled parameter); res: (m,) residuals; x: (n,) scaled
-      optimum in [0, 1].
+      optimum in [0, 1]; blocks: the residual blocks (each one measurement: its sum of
+      squares is ~1 when the twin is as far from the log as the log's own spread), so
+      the residual scale is ``s2 = sum(res**2)/(blocks - n)``.
     """
     m, n = jac.shape
     span = np.array([u.hi - u.lo for u in unknowns])
     J = jac / span  # per unit of each parameter
-    s2 = float(res @ res) / max(m - n, 1)
+    s2 = float(res @ res) / max(blocks - n, 1)
     U, sv, Vt = np.linalg.svd(J, full_matrices=False)
     good = sv > 1e-6 * (sv.max() if sv.size and sv.max() > 0 else 1.0)
     inv = np.zeros((n, n))
@@ -864,7 +873,11 @@ def calibrate(
     x = np.clip(sol.x, 0.0, 1.0)
     r1, after = evaluate([x])[0]
     J = jac(x)
-    params, corr, warns = uncertainty(J, r1, unknowns, x)
+    blocks = sum(block_count(t, weights=config.weights) for t in targets)
+    params, corr, warns = uncertainty(J, r1, unknowns, x, blocks=blocks)
+    if blocks <= len(unknowns):
+        warns.append(f"{blocks} residual blocks for {len(unknowns)} parameters: the residual "
+                     "scale is not estimated, the uncertainties assume s2 = sum(r^2)")
     stand = config.stand_at([p.value for p in params])
     return CalibrationResult(
         config=config, targets=targets, before_stand=config.initial_stand(), stand=stand,
@@ -905,7 +918,7 @@ def predict(
             "log": t.case.name,
             "twin": {"k": tr.k, "alpha0": tr.alpha0, "P0": tr.P0, "Pa": Pa,
                      "ratio_power": Pa / tr.P0, "mean_torque": tr.mean_torque},
-            "log_fit": {"k": t.fit["k"], "k_std": t.fit.get("k_std"),
+            "log_fit": {"k": t.fit["k"], "k_std": t.fit.get("k_std"), "k_sem": t.sem("k"),
                         "alpha0": t.fit["alpha0"], "alpha0_std": t.fit.get("alpha0_std"),
                         "P0": t.fit["P0"], "ratio_power_measured": measured,
                         "mean_torque": t.mean_torque},

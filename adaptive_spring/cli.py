@@ -241,10 +241,11 @@ def simulate(
 
 
 def _register_plugins() -> None:
-    from adaptive_spring import adapt_cli, fit_cli, replay_cli
+    from adaptive_spring import adapt_cli, calibrate_cli, fit_cli, replay_cli
     from adaptive_spring.bench import cli as bench_cli
 
     adapt_cli.register(app)
+    calibrate_cli.register(app)
     fit_cli.register(app)
     replay_cli.register(app)
     bench_cli.register(app)

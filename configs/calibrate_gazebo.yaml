@@ -1,0 +1,30 @@
+# Calibrate the twin on the authors' four no-spring Gazebo logs (Belov et al.;
+# ../shared/reference/gazebo-logs/README.md gives their scenarios). Paths are relative to
+# this file. Units: kg, s, m, rad, N*m. `aspring calibrate configs/calibrate_gazebo.yaml`.
+name: calibrate_gazebo
+stand:
+  sample: before        # the authors' torque is sampled just before each 100 Hz update
+  foot_radius: 0.002    # their foot is a mesh that pivots on a point; a 2 cm sphere rolls
+identify:               # bounds from the sibling stand's URDF (dancher00/stand) and physics
+  thigh_mass: {min: 0.2, max: 2.5, initial: 0.45}        # URDF thigh 2.06 kg
+  knee_motor_mass: {min: 0.0, max: 1.0, initial: 0.0}    # URDF knee motor 0.54 kg
+  foot_friction: {min: 0.0, max: 0.4, initial: 0.2}      # URDF mu = 0.2 on every link
+  torque_offset: {min: -4.0, max: 4.0, initial: 0.0}     # N*m
+solver: {max_nfev: 20, diff_step: 0.02, bins: 50}
+logs:
+  - name: baseline
+    path: ../../shared/reference/gazebo-logs/Without_spring_baseline.csv
+    with: ../../shared/reference/gazebo-logs/With_spring_baseline.csv
+    scenario: {m: 4.1, T: 1.88, A: 0.05, h0: 0.20}
+  - name: amp
+    path: ../../shared/reference/gazebo-logs/Without_spring_amp.csv
+    with: ../../shared/reference/gazebo-logs/With_spring_amp.csv
+    scenario: {m: 4.1, T: 1.88, A: 0.08, h0: 0.20}
+  - name: high
+    path: ../../shared/reference/gazebo-logs/Without_spring_high.csv
+    with: ../../shared/reference/gazebo-logs/With_spring_high.csv
+    scenario: {m: 4.1, T: 1.88, A: 0.05, h0: 0.15}
+  - name: freq_high
+    path: ../../shared/reference/gazebo-logs/Without_spring_freq_high.csv
+    with: ../../shared/reference/gazebo-logs/With_spring_freq_high.csv
+    scenario: {m: 4.1, T: 0.94, A: 0.05, h0: 0.20}

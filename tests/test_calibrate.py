@@ -1,0 +1,226 @@
+"""``aspring calibrate``: recovery of a known stand from the twin's own logs, the
+identifiability warnings, the bad-input refusals and the command end to end.
+
+Every log here is a real MuJoCo run of the twin on a stand that differs from the
+built-in one (``stand_params``), written as a CSV the way a bench log would be, with
+torque noise from a fixed seed, so the calibration's uncertainty is a real one."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import aspring
+
+from adaptive_spring import calibrate as cal
+from adaptive_spring import calibrate_report as rep
+from adaptive_spring import experiment as ex
+from adaptive_spring.errors import ConfigError, LogError, UnreachableError
+from adaptive_spring.model import Stand
+from adaptive_spring.scenario import Scenario
+from adaptive_spring.stand_params import default_stand, load_stand
+
+SHORT = {"duration": 6.0, "warmup_min": 2.0}  # s: three cycles at T = 1.88 s, six at 0.94 s
+TASKS = {"slow": {"m": 4.1, "T": 1.88, "A": 0.05, "h0": 0.2},
+         "fast": {"m": 4.1, "T": 0.94, "A": 0.05, "h0": 0.2}}  # fmt: skip
+TRUE = {"thigh_mass": 0.9, "torque_offset": 0.8}  # kg, N*m; built-in: 0.45, 0
+NOISE = 0.2  # N*m, torque sensor noise of the synthetic logs
+
+
+def write_twin_log(path: Path, task: dict, params, *, noise: float, seed: int) -> None:
+    """A twin run of ``task`` on stand ``params`` as a CSV (t, alpha, tau_motor, h)."""
+    sc = Scenario(**task, **SHORT)
+    r = ex.run_batch([ex.Job(Stand(params=params), sc)])[0]
+    assert r.status == "ok", r.reason
+    rng = np.random.default_rng(seed)
+    tau = r.log["tau_motor"] + noise * rng.standard_normal(r.log["t"].size)
+    cols = np.column_stack([r.log["t"], r.log["alpha"], tau, r.log["h"]])
+    np.savetxt(path, cols, delimiter=",", header="t,alpha,tau_motor,h", comments="", fmt="%.10g")
+
+
+def config_text(logs: dict[str, Path], identify: str, *, extra: str = "") -> str:
+    lines = ["name: calib_test", "identify:", identify, "solver: {max_nfev: 25}", extra,
+             f"base: {{duration: {SHORT['duration']}, warmup_min: {SHORT['warmup_min']}}}",
+             "logs:"]  # fmt: skip
+    for name, path in logs.items():
+        t = TASKS[name]
+        task = f"{{m: {t['m']}, T: {t['T']}, A: {t['A']}, h0: {t['h0']}}}"
+        lines += [f"  - name: {name}", f"    path: {path}", f"    scenario: {task}"]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.fixture(scope="module")
+def twin_logs(tmp_path_factory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("twinlogs")
+    stand = replace(default_stand(), **TRUE)
+    out = {}
+    for i, name in enumerate(TASKS):
+        out[name] = d / f"{name}.csv"
+        write_twin_log(out[name], TASKS[name], stand, noise=NOISE, seed=i)
+    return out
+
+
+@pytest.fixture(scope="module")
+def offset_log(tmp_path_factory) -> Path:
+    """A fast-task log on a stand that differs from the built-in only by its torque
+    sensor's offset, 0.8 N*m."""
+    path = tmp_path_factory.mktemp("offsetlog") / "fast.csv"
+    write_twin_log(path, TASKS["fast"], replace(default_stand(), torque_offset=0.8),
+                   noise=NOISE, seed=7)  # fmt: skip
+    return path
+
+
+def load(tmp_path: Path, text: str) -> cal.CalibrationConfig:
+    p = tmp_path / "cal.yaml"
+    p.write_text(text)
+    return cal.load_calibration(p)
+
+
+def test_recovers_a_known_stand_within_its_uncertainty(tmp_path, twin_logs):
+    identify = "  thigh_mass: {min: 0.2, max: 2.0}\n  torque_offset: {min: -3.0, max: 3.0}"
+    cfg = load(tmp_path, config_text(twin_logs, identify))
+    assert cfg.initial_stand().thigh_mass == pytest.approx(0.45)  # starts at the built-in
+    res = cal.calibrate(cfg, nthread=2)
+    by = {p.name: p for p in res.params}
+    for name, true in TRUE.items():
+        p = by[name]
+        assert p.determined and not p.at_bound, p
+        assert 0 < p.std < 0.1 * (p.hi - p.lo), p
+        assert abs(p.value - true) <= 3 * p.std, (name, p.value, true, p.std)
+    assert res.cost_after < 0.2 * res.cost_before
+    # the twin's fit now matches the log's: k* within 2 %, alpha0* within 0.02 rad
+    for t, a in zip(res.targets, res.after, strict=True):
+        assert a.k == pytest.approx(t.fit["k"], rel=0.02)
+        assert abs(a.alpha0 - t.fit["alpha0"]) < 0.02
+    r = rep.report(res)
+    json.dumps(r, allow_nan=False)
+    assert r["twin_runs"] == res.twin_runs > 0
+    assert [e["name"] for e in r["logs"]] == ["slow", "fast"]
+    before = [e["before"]["rms_torque"] for e in r["logs"]]
+    after = [e["after"]["rms_torque"] for e in r["logs"]]
+    assert all(a < b for a, b in zip(after, before, strict=True))
+    # the stand file round-trips through load_stand
+    f = tmp_path / "stand.yaml"
+    rep.write_stand(res, f)
+    back = load_stand(f)
+    assert back.thigh_mass == pytest.approx(by["thigh_mass"].value, rel=1e-12)
+    assert back.torque_offset == pytest.approx(by["torque_offset"].value, rel=1e-12)
+
+
+def test_warns_for_an_undetermined_parameter_and_a_bound(tmp_path, offset_log):
+    # The foot rests on a frictionless ground: its mass moves nothing the logs see. The
+    # torque offset's bounds exclude the true 0.8 N*m, so it ends on its max bound.
+    cfg = load(tmp_path, config_text({"fast": offset_log},
+                                     "  foot_mass: {min: 0.01, max: 1.0}\n"
+                                     "  torque_offset: {min: -0.5, max: 0.5}"))  # fmt: skip
+    res = cal.calibrate(cfg, nthread=2)
+    by = {p.name: p for p in res.params}
+    assert not by["foot_mass"].determined
+    assert by["torque_offset"].at_bound == "max"
+    text = " | ".join(res.warnings)
+    assert "foot_mass is not determined" in text
+    assert "torque_offset = 0.5 N*m sits on its max bound" in text
+    assert "ON MAX BOUND" in rep.table(rep.report(res))
+
+
+def test_foot_radius_at_run_time_equals_a_compiled_model():
+    from adaptive_spring.model import model_path
+
+    xml = model_path().read_text()
+    xml = xml.replace('<body name="base" pos="0 0 0.125">', '<body name="base" pos="0 0 0.107">')
+    xml = xml.replace('type="sphere" size="0.02"', 'type="sphere" size="0.002"')
+    sc = Scenario()
+    a = ex.run_batch([ex.Job(Stand(params=replace(default_stand(), foot_radius=0.002)), sc)])[0]
+    b = ex.run_batch([ex.Job(Stand(xml=xml), sc)])[0]
+    assert np.array_equal(a.log["tau_motor"], b.log["tau_motor"])
+    assert np.array_equal(a.log["h"], b.log["h"])
+
+
+# -- bad input: one line, naming the field ---------------------------------------------
+BAD = [
+    ("  hip_spring: {min: 0, max: 1}", "", ConfigError, "unknown stand parameter 'hip_spring'"),
+    ("  thigh_mass: {min: 1.0, max: 1.0}", "", ConfigError,
+     "identify.thigh_mass: min = 1 must be below max = 1"),
+    ("  thigh_mass: {min: 2.0, max: 1.0}", "", ConfigError,
+     "identify.thigh_mass: min = 2 must be below max = 1"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("identify", "extra", "exc", "msg"), BAD)
+def test_bad_config(tmp_path, identify, extra, exc, msg):
+    csv = tmp_path / "x.csv"
+    csv.write_text("t,alpha,tau_motor\n0,0,0\n0.01,0,0\n")
+    with pytest.raises(exc) as e:
+        load(tmp_path, config_text({"slow": csv}, identify, extra=extra))
+    assert msg in str(e.value) and "\n" not in str(e.value)
+
+
+def test_unreachable_scenario(tmp_path):
+    csv = tmp_path / "x.csv"
+    csv.write_text("t,alpha,tau_motor\n0,0,0\n")
+    text = config_text({"slow": csv}, "  thigh_mass: {min: 0.2, max: 1.0}").replace(
+        "h0: 0.2", "h0: 0.6"
+    )
+    with pytest.raises(UnreachableError) as e:
+        load(tmp_path, text)
+    assert "log slow.scenario" in str(e.value) and "outside the leg's reach" in str(e.value)
+
+
+def test_log_too_short_for_a_steady_cycle(tmp_path):
+    csv = tmp_path / "short.csv"
+    t = np.arange(0, 2.5, 0.01)  # 2.5 s: not two periods of T = 1.88 s
+    np.savetxt(csv, np.column_stack([t, -0.7 + 0.2 * np.sin(2 * np.pi * t / 1.88),
+                                     -12 + np.sin(2 * np.pi * t / 1.88)]),
+               delimiter=",", header="t,alpha,tau_motor", comments="")  # fmt: skip
+    cfg = load(tmp_path, config_text({"slow": csv}, "  thigh_mass: {min: 0.2, max: 1.0}"))
+    with pytest.raises(LogError) as e:
+        cal.read_target(cfg.logs[0])
+    assert "too short for one steady cycle of T = 1.88 s" in str(e.value)
+
+
+def test_cli_bad_inputs_are_one_line(tmp_path):
+    csv = tmp_path / "short.csv"
+    t = np.arange(0, 1.0, 0.01)
+    np.savetxt(csv, np.column_stack([t, -0.7 + 0.2 * np.sin(t), -12 + t]), delimiter=",",
+               header="t,alpha,tau_motor", comments="")  # fmt: skip
+    cases = {
+        "unknown": config_text({"slow": csv}, "  knee_spring: {min: 0, max: 1}"),
+        "bounds": config_text({"slow": csv}, "  thigh_mass: {min: 3, max: 1}"),
+        "reach": config_text({"slow": csv}, "  thigh_mass: {min: 0.2, max: 1}").replace(
+            "h0: 0.2", "h0: -0.4"),
+        "short": config_text({"slow": csv}, "  thigh_mass: {min: 0.2, max: 1}"),
+    }
+    want = {"unknown": "unknown stand parameter 'knee_spring'", "bounds": "must be below max",
+            "reach": "outside the leg's reach", "short": "too short for one steady cycle"}
+    for name, text in cases.items():
+        p = tmp_path / f"{name}.yaml"
+        p.write_text(text)
+        r = aspring("calibrate", str(p), "--results", str(tmp_path / f"r_{name}"))
+        assert r.returncode == 2, (name, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: "), (name, r.stderr)
+        assert want[name] in lines[0], (name, lines[0])
+        assert not (tmp_path / f"r_{name}").exists()
+
+
+def test_cli_end_to_end(tmp_path, offset_log):
+    cfg = tmp_path / "cal.yaml"
+    cfg.write_text(config_text({"fast": offset_log}, "  torque_offset: {min: -3.0, max: 3.0}"))
+    out = tmp_path / "stand.yaml"
+    res_dir = tmp_path / "res"
+    r = aspring("calibrate", str(cfg), "--out", str(out), "--json", "--results", str(res_dir),
+                "--quiet", timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    (p,) = report["params"]
+    assert p["name"] == "torque_offset" and p["determined"] and p["at_bound"] is None
+    assert abs(p["value"] - 0.8) <= 3 * p["std"]
+    assert math.isfinite(report["logs"][0]["log"]["k_std"])
+    assert load_stand(out).torque_offset == pytest.approx(p["value"], rel=1e-12)
+    assert sorted(x.name for x in res_dir.iterdir()) == sorted(rep.RESULT_FILES)
+    assert (res_dir / "fig_calibration.png").read_bytes()[:4] == b"\x89PNG"
+    assert json.loads((res_dir / "report.json").read_text())["params"] == report["params"]
