@@ -75,7 +75,7 @@ from adaptive_spring.errors import ConfigError, LogError, SimulationError, clip
 from adaptive_spring.fit import fit_spring
 from adaptive_spring.logs import GAZEBO_HEADER, Log, read_log
 from adaptive_spring.scenario import MAX_NAME, SAFE_NAME, SCHEMA, Scenario
-from adaptive_spring.stand_params import BY_NAME, StandParams, load_stand
+from adaptive_spring.stand_params import BY_NAME, StandParams, default_stand, load_stand
 from adaptive_spring.trajectory import knee_angle_to_distance
 
 BLOCKS = ("torque", "angle", "position", "k", "alpha0")
@@ -716,8 +716,9 @@ class ParamEstimate:
 
 @dataclass
 class CalibrationResult:
-    """A calibration: the config, the targets, the stands before and after, the twin's
-    runs on them, the estimates, their correlation, warnings and the optimiser's
+    """A calibration: the config, the targets, the stands before (the optimiser's start)
+    and after, the twin's runs on them and on the built-in stand (today's twin), the
+    estimates, their correlation, warnings and the optimiser's
     bookkeeping (cost: half the sum of squared residuals)."""
 
     config: CalibrationConfig
@@ -726,6 +727,7 @@ class CalibrationResult:
     stand: StandParams
     before: list[TwinRun]
     after: list[TwinRun]
+    builtin: list[TwinRun]
     params: list[ParamEstimate]
     correlation: np.ndarray
     warnings: list[str]
@@ -868,6 +870,7 @@ def calibrate(
 
     x0 = np.array([u.scale(u.initial) for u in unknowns])
     r0, before = evaluate([x0])[0]
+    builtin = twin.predict([default_stand()], targets)[0]
     sol = least_squares(fun, x0, jac=jac, bounds=(0.0, 1.0), method="trf",
                         max_nfev=config.max_nfev, xtol=1e-4, ftol=1e-4, gtol=1e-6)  # fmt: skip
     x = np.clip(sol.x, 0.0, 1.0)
@@ -881,7 +884,8 @@ def calibrate(
     stand = config.stand_at([p.value for p in params])
     return CalibrationResult(
         config=config, targets=targets, before_stand=config.initial_stand(), stand=stand,
-        before=before, after=after, params=params, correlation=corr, warnings=warns,
+        before=before, after=after, builtin=builtin, params=params, correlation=corr,
+        warnings=warns,
         cost_before=0.5 * float(r0 @ r0), cost_after=0.5 * float(r1 @ r1), nfev=int(sol.nfev),
         njev=int(sol.njev or 0), twin_runs=twin.runs, wall_s=time.perf_counter() - wall,
         success=bool(sol.success), message=str(sol.message),

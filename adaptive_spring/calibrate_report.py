@@ -1,7 +1,8 @@
 """``aspring calibrate``'s outputs: the report (JSON-ready dict and table), the stand
 file of the calibrated stand, and ``fig_calibration.png``.
 
-Report keys (``report``): ``logs`` (per log: ``log``, ``before``, ``after``; each with
+Report keys (``report``): ``logs`` (per log: ``log``; ``builtin``, the built-in stand,
+today's twin; ``before``, the optimiser's starting stand; ``after``; each with
 k, alpha0, P0, mean_torque, loop_width and, for the twin, the RMS errors of its mean
 cycle against the log's), ``params`` (value, std, bounds, ``at_bound``,
 ``determined``), ``correlation``, ``warnings``, ``stand`` (every parameter of the
@@ -65,7 +66,7 @@ def _twin(tr: TwinRun, t: Target) -> dict:
     }  # fmt: skip
 
 
-def log_entry(t: Target, before: TwinRun, after: TwinRun) -> dict:
+def log_entry(t: Target, before: TwinRun, after: TwinRun, builtin: TwinRun) -> dict:
     f = t.fit
     n = math.sqrt(t.n_cycles)
     return {
@@ -83,6 +84,7 @@ def log_entry(t: Target, before: TwinRun, after: TwinRun) -> dict:
             "torque_std": t.torque.spread, "angle_std": t.angle.spread,
             "position_std": None if t.position is None else t.position.spread,
         },
+        "builtin": _twin(builtin, t),
         "before": _twin(before, t),
         "after": _twin(after, t),
     }  # fmt: skip
@@ -97,8 +99,8 @@ def report(result: CalibrationResult) -> dict:
     r = {
         "config": cfg.source,
         "name": cfg.name,
-        "logs": [log_entry(t, b, a) for t, b, a in
-                 zip(result.targets, result.before, result.after, strict=True)],
+        "logs": [log_entry(t, b, a, i) for t, b, a, i in
+                 zip(result.targets, result.before, result.after, result.builtin, strict=True)],
         "params": [{
             "name": p.name, "unit": p.unit, "value": p.value, "std": p.std,
             "initial": p.initial, "min": p.lo, "max": p.hi, "at_bound": p.at_bound or None,
@@ -151,17 +153,20 @@ def table(r: dict) -> str:
         bounds = f"[{p['min']:g}, {p['max']:g}]{unit}{flag}"
         lines.append(f"{p['name']:<20} {_g(p['value'], '.5g'):>12} {_g(p['std'], '.3g'):>10} "
                      f"{_g(p['initial'], '.4g'):>10}  {bounds}")  # fmt: skip
-    lines += ["", f"{'log':<12} {'k* log (+-sem)':>16} {'twin before':>12} {'twin after':>11}"
-                  f" {'a0* log':>8} {'before':>7} {'after':>7} {'rms tau before':>14}"
-                  f" {'after':>6} {'loop log':>9} {'before':>7} {'after':>7}"]  # fmt: skip
+    lines += ["", "k*, alpha0*: the log's own fit (+- its standard error) and the twin's on the "
+                  "built-in stand, the optimiser's start and after; RMS torque error of the "
+                  "mean cycle and loop width, N*m",
+              f"{'log':<12} {'k* log':>15} {'built-in':>8} {'start':>7} {'after':>7} "
+              f"{'a0* log':>8} {'built-in':>8} {'after':>7} {'rms built-in':>12} {'after':>6} "
+              f"{'loop log':>8} {'built-in':>8} {'after':>7}"]  # fmt: skip
     for e in r["logs"]:
-        lg, b, a = e["log"], e["before"], e["after"]
+        lg, i, b, a = e["log"], e["builtin"], e["before"], e["after"]
         ksem = f"{lg['k']:.3f}+-{_g(lg['k_sem'], '.2g')}"
         lines.append(
-            f"{e['name']:<12} {ksem:>16} {b['k']:>12.3f} {a['k']:>11.3f} {lg['alpha0']:>8.3f} "
-            f"{b['alpha0']:>7.3f} {a['alpha0']:>7.3f} {b['rms_torque']:>14.3f} "
-            f"{a['rms_torque']:>6.3f} {lg['loop_width']:>9.3f} {b['loop_width']:>7.3f} "
-            f"{a['loop_width']:>7.3f}"
+            f"{e['name']:<12} {ksem:>15} {i['k']:>8.3f} {b['k']:>7.3f} {a['k']:>7.3f} "
+            f"{lg['alpha0']:>8.3f} {i['alpha0']:>8.3f} {a['alpha0']:>7.3f} "
+            f"{i['rms_torque']:>12.3f} {a['rms_torque']:>6.3f} {lg['loop_width']:>8.3f} "
+            f"{i['loop_width']:>8.3f} {a['loop_width']:>7.3f}"
         )
     lines += ["", f"cost {r['cost_before']:.6g} -> {r['cost_after']:.6g}; "
                   f"{r['twin_runs']} twin runs, {r['optimizer']['nfev']} evaluations, "
@@ -211,7 +216,8 @@ def write_stand(result: CalibrationResult, path: str | Path) -> None:
 
 def plot(result: CalibrationResult, path: str | Path) -> None:
     """``fig_calibration.png``: per log, knee torque against knee angle over whole cycles:
-    the log's (points), the twin's before calibration and after (lines)."""
+    the log's (points), the twin's before calibration (the built-in stand) and after
+    (lines)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -222,12 +228,12 @@ def plot(result: CalibrationResult, path: str | Path) -> None:
     rows = math.ceil(n / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 4.0 * rows), dpi=110,
                              squeeze=False)  # fmt: skip
-    for ax, t, b, a in zip(axes.flat, result.targets, result.before, result.after, strict=False):
+    for ax, t, b, a in zip(axes.flat, result.targets, result.builtin, result.after, strict=False):
         s, e = t.window
         ax.plot(t.log.alpha[s:e], t.log.tau[s:e], ".", ms=2, color="0.45",
                 label=f"log, k* = {t.fit['k']:.2f}")  # fmt: skip
         ax.plot(b.alpha, b.tau, "-", lw=0.8, color="tab:blue",
-                label=f"twin before, k* = {b.k:.2f}")  # fmt: skip
+                label=f"twin before calibration (built-in), k* = {b.k:.2f}")  # fmt: skip
         ax.plot(a.alpha, a.tau, "-", lw=0.8, color="tab:red",
                 label=f"twin after, k* = {a.k:.2f}")  # fmt: skip
         sc = t.case.scenario
