@@ -224,3 +224,21 @@ def test_cli_end_to_end(tmp_path, offset_log):
     assert sorted(x.name for x in res_dir.iterdir()) == sorted(rep.RESULT_FILES)
     assert (res_dir / "fig_calibration.png").read_bytes()[:4] == b"\x89PNG"
     assert json.loads((res_dir / "report.json").read_text())["params"] == report["params"]
+
+
+def test_gazebo_config_reads_the_authors_logs():
+    """The shipped config: four logs, their scenarios' periods found in the logs, the
+    per-cycle spread of each fit (the issue's 8.3 +- 1.0 ... are standard errors)."""
+    path = Path(__file__).resolve().parents[1] / "configs" / "calibrate_gazebo.yaml"
+    cfg = cal.load_calibration(path)
+    if not cfg.logs[0].path.exists():
+        pytest.skip("../shared/reference/gazebo-logs is not here")
+    targets = {t.case.name: t for t in (cal.read_target(c) for c in cfg.logs)}
+    assert list(targets) == ["baseline", "amp", "high", "freq_high"]
+    want = {"baseline": (8.3, 1.0), "amp": (8.4, 0.4), "high": (7.6, 0.5),
+            "freq_high": (17.12, 0.03)}  # fmt: skip
+    for name, (k, sem) in want.items():
+        t = targets[name]
+        assert t.position is not None  # the authors' Position column, axis down
+        assert t.fit["k"] == pytest.approx(k, abs=0.06)
+        assert t.sem("k") == pytest.approx(sem, rel=0.2)
