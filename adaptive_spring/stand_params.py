@@ -416,7 +416,8 @@ def apply_stand(
     m.geom_size[foot, 0] = r
     m.geom_rbound[foot] = r
     m.geom_aabb[foot, 3:] = r
-    m.body_pos[base_body, 2] = base_z0 - radius0 + r
+    # exactly the compiled height for the compiled radius (no rounding in base_z0 - r0 + r)
+    m.body_pos[base_body, 2] = base_z0 if r == radius0 else base_z0 - radius0 + r
     act = np.array([m.actuator(j).id for j in JOINTS])
     m.actuator_gainprm[act, 0] = params.kp
     m.actuator_biasprm[act, 1] = -params.kp
