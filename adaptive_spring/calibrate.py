@@ -60,6 +60,9 @@ Errors are :class:`~adaptive_spring.errors.ConfigError` (or ``LogError``,
 from __future__ import annotations
 
 import math
+import os
+import re
+import stat
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -71,7 +74,7 @@ import numpy as np
 from adaptive_spring import fit_report
 from adaptive_spring.constants import HIP_FOOT_OFFSET
 from adaptive_spring.energy import EnergyModel, mean_power
-from adaptive_spring.errors import ConfigError, LogError, SimulationError, clip
+from adaptive_spring.errors import ConfigError, FitError, LogError, SimulationError, clip
 from adaptive_spring.fit import fit_spring
 from adaptive_spring.logs import GAZEBO_HEADER, Log, read_log
 from adaptive_spring.scenario import MAX_NAME, SAFE_NAME, SCHEMA, Scenario
@@ -268,7 +271,9 @@ def _auto_position(path: Path) -> tuple[str | None, float]:
     """The slider column a log format is known to have: the authors' ``Position``
     (axis down), or this project's ``h`` (axis up); (None, 1) otherwise or unreadable
     (the log reader then names the problem)."""
-    try:
+    try:  # only a regular file is opened: a FIFO or a device would block or never end
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return None, 1.0
         with open(path, "rb") as fh:
             head = fh.readline(4096).decode("utf-8", "replace").lstrip("\ufeff").strip()
     except OSError:
@@ -328,8 +333,6 @@ def parse_calibration(data: object, *, source: str, base_dir: Path) -> Calibrati
     top = _mapping(data, where=source)
     _unknown_keys(top, TOP_KEYS, where=source)
     name = top.get("name")
-    import re
-
     if not isinstance(name, str) or not re.match(SAFE_NAME, name) or len(name) > MAX_NAME:
         raise ConfigError(f"{source}: name must be a plain file name, got {clip(name)!r}")
     stand_file = None
@@ -467,10 +470,10 @@ def mean_cycle(x: np.ndarray, *, phase: np.ndarray, period: float, nb: int) -> C
 
 
 def loop_width(alpha: np.ndarray, tau: np.ndarray) -> float:
-    """Signed width of a torque-angle loop, N*m: its enclosed area (``closed integral of
-    tau d(alpha)``, shoelace over the mean cycle's points in phase order) divided by
-    the angle range. Positive: the loop runs counter-clockwise in the (alpha, tau) plane
-    (the torque is higher while the angle grows)... i.e. ``sum(tau d(alpha))`` < 0."""
+    """Signed width of a torque-angle loop, N*m: its enclosed area (shoelace over the
+    mean cycle's points, (bins,) each, in phase order) divided by its angle range.
+    Positive: the loop runs counter-clockwise in the (alpha, tau) plane, i.e. the
+    torque is lower while the angle grows than while it falls."""
     a, t = np.asarray(alpha), np.asarray(tau)
     area = 0.5 * float(np.sum(a * np.roll(t, -1) - np.roll(a, -1) * t))
     span = float(np.ptp(a))
@@ -537,7 +540,7 @@ def read_target(case: LogCase, *, bins: int = BINS) -> Target:
         )
     try:
         out, info = fit_report.fit_log(log=log, window=case.window)
-    except (LogError, ConfigError) as e:
+    except (LogError, ConfigError, FitError) as e:
         raise type(e)(f"{where}: {e}") from None
     period_s = info["period_s"]
     if period_s is None or abs(period_s / sc.T - 1) > PERIOD_TOL:
@@ -557,7 +560,10 @@ def read_target(case: LogCase, *, bins: int = BINS) -> Target:
     position = None
     if case.position_col is not None:
         opts = {k: v for k, v in case.read.items() if k != "angle_col"}
-        pos = read_log(case.path, angle_col=case.position_col, **opts).alpha
+        try:  # the strict reader, with the position column in the angle's place
+            pos = read_log(case.path, angle_col=case.position_col, **opts).alpha
+        except LogError as e:
+            raise LogError(f"{where}: position column {case.position_col!r}: {e}") from None
         position = mean_cycle(case.position_sign * pos[start:end], phase=phase,
                               period=period, nb=nb)  # fmt: skip
     return Target(case, log, (start, end), period, n_cyc, rep, torque, angle, position,

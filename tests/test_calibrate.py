@@ -182,6 +182,16 @@ def test_log_too_short_for_a_steady_cycle(tmp_path):
     assert "too short for one steady cycle of T = 1.88 s" in str(e.value)
 
 
+def test_missing_position_column_names_it(tmp_path, offset_log):
+    text = config_text({"fast": offset_log}, "  torque_offset: {min: -1, max: 1}")
+    text = text.replace("    scenario:", "    columns: {position_col: slider}\n    scenario:")
+    cfg = load(tmp_path, text)
+    with pytest.raises(LogError) as e:
+        cal.read_target(cfg.logs[0])
+    assert "log fast" in str(e.value) and "position column 'slider'" in str(e.value)
+    assert "\n" not in str(e.value)
+
+
 def test_cli_bad_inputs_are_one_line(tmp_path):
     csv = tmp_path / "short.csv"
     t = np.arange(0, 1.0, 0.01)
