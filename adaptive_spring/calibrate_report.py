@@ -199,7 +199,7 @@ def stand_yaml(result: CalibrationResult) -> str:
             p = ids[name]
             note += f", identified, std {_g(None if math.isnan(p.std) else p.std, '.3g')}"
             note += f", ON ITS {p.at_bound.upper()} BOUND" if p.at_bound else ""
-        lines.append(f"{name}: {text}  # {note}")
+        lines.append(f"{name}: {text}" + (f"  # {note}" if note else ""))
     return "\n".join(lines) + "\n"
 
 

@@ -159,6 +159,29 @@ def test_bad_config(tmp_path, identify, extra, exc, msg):
     assert msg in str(e.value) and "\n" not in str(e.value)
 
 
+def test_config_refusals_and_a_stand_file(tmp_path):
+    csv = tmp_path / "x.csv"
+    csv.write_text("t,alpha,tau_motor\n0,0,0\n")
+    ok = "  thigh_mass: {min: 0.2, max: 1.0}"
+    for identify, extra, msg in (
+        ("  sample: {min: 0, max: 1}", "", "only a numeric parameter can be identified"),
+        ("  thigh_mass: {min: 0.2}", "", "give its bounds as min: and max:"),
+        ("  thigh_mass: {min: 0.2, max: 1.0, initial: 2.0}", "", "initial = 2 is outside"),
+        ("  thigh_mass: {min: -1, max: 1.0}", "", "leave the parameter's range"),
+        (ok, "stand: {foot_radius: -1}", "foot_radius = -1 is outside"),
+        (ok, "weights: {torque: -1}", "weights.torque must be >= 0"),
+    ):
+        with pytest.raises(ConfigError) as e:
+            load(tmp_path, config_text({"slow": csv}, identify, extra=extra))
+        assert msg in str(e.value) and "\n" not in str(e.value), (msg, str(e.value))
+    stand = tmp_path / "st.yaml"
+    stand.write_text("thigh_mass: 0.7\nsample: before\n")
+    cfg = load(tmp_path, config_text({"slow": csv}, "  torque_offset: {min: -1, max: 1}",
+                                     extra="stand: st.yaml"))  # fmt: skip
+    assert cfg.stand_file == stand and cfg.initial_stand().thigh_mass == 0.7
+    assert cfg.initial_stand().sample == "before"
+
+
 def test_unreachable_scenario(tmp_path):
     csv = tmp_path / "x.csv"
     csv.write_text("t,alpha,tau_motor\n0,0,0\n")
