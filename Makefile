@@ -10,7 +10,7 @@ STAMP := $(VENV)/.aspring-installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -e '.[dev,ray]'
 	$(PY) -m pip install -q --no-deps MAVProxy==1.8.75
 	touch $(STAMP)
 

@@ -21,7 +21,7 @@ import time
 import traceback
 import warnings
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from typer.exceptions import TyperException
@@ -32,6 +32,9 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 from adaptive_spring.errors import AspringError, clip  # noqa: E402
 from adaptive_spring.plotworker import PlotWorker  # noqa: E402
 from adaptive_spring.scenario import scenario_options  # noqa: E402
+
+if TYPE_CHECKING:
+    from adaptive_spring.executor_ray import RayExecutor
 
 app = typer.Typer(
     name="aspring",
@@ -70,6 +73,19 @@ def sweep(
     yes: Annotated[
         bool, typer.Option("--yes", help="run a sweep of more than 100000 scenarios")
     ] = False,
+    executor: Annotated[
+        str, typer.Option(help="local (threads) or ray (pip install 'aspring[ray]')")
+    ] = "local",
+    address: Annotated[
+        str | None,
+        typer.Option(
+            help="--executor ray: join this cluster (HOST:PORT or auto) \\[start a local instance]"
+        ),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(help="--executor ray: workers \\[the cores, or the cluster's CPUs]"),
+    ] = None,
     *,
     scenario: dict,  # scenario fields given on the command line: they override the config
 ) -> None:
@@ -82,10 +98,36 @@ def sweep(
     plotter = PlotWorker.start(preload="adaptive_spring.plots:warm_up") if plots else None
     try:
         _sweep(config, out, check, rtol, threads, quiet, plotter, scenario,
-               fresh=fresh, logs=logs, yes=yes)  # fmt: skip
+               fresh=fresh, logs=logs, yes=yes,
+               executor=_executor(executor, address=address, workers=workers, threads=threads),
+               )  # fmt: skip
     finally:
         if plotter is not None:
             plotter.close()
+
+
+def _executor(
+    name: str, *, address: str | None, workers: int | None, threads: int | None
+) -> RayExecutor | None:
+    """The sweep's ``--executor``: None for the local threads, else an unstarted
+    ``executor_ray.RayExecutor``; the options are checked before anything runs."""
+    if name not in ("local", "ray"):
+        raise AspringError(f"--executor must be local or ray, got {clip(name)}")
+    if workers is not None and workers < 1:
+        raise AspringError(f"--workers must be >= 1, got {workers}")
+    if name == "local":
+        if address is not None:
+            raise AspringError("--address needs --executor ray")
+        if workers is not None:
+            raise AspringError("--workers needs --executor ray (the local executor's "
+                               "threads are --threads)")  # fmt: skip
+        return None
+    if threads is not None:
+        raise AspringError("--threads is for --executor local; with ray, use --workers")
+    from adaptive_spring.executor_ray import RayExecutor, need_ray
+
+    need_ray()
+    return RayExecutor(address=address, workers=workers)
 
 
 def _sweep(
@@ -101,7 +143,10 @@ def _sweep(
     fresh: bool,
     logs: str | None,
     yes: bool,
+    executor: RayExecutor | None = None,
 ) -> None:
+    from contextlib import nullcontext
+
     from adaptive_spring.config import load_config
     from adaptive_spring.io import ResultDir
     from adaptive_spring.report import check as check_table
@@ -135,14 +180,15 @@ def _sweep(
     # Everything that can be checked is checked before simulating.
     reference = read_table(check) if check is not None else None
     out_dir = out if out is not None else Path("results") / cfg.name
-    with ResultDir(out_dir, owned=is_result_file) as stage:
+    with ResultDir(out_dir, owned=is_result_file) as stage, executor or nullcontext():
         store = Store(stage.dest)
         try:
             done = run_stored(
                 cfg, store, fresh=fresh, spool="all" if figures else policy, write_log=write_run,
                 yes=yes,
-                progress=None if quiet else _err, nthread=threads,
-                tty=not quiet and sys.stderr.isatty(),
+                progress=None if quiet else _err,
+                nthread=threads if executor is None else executor.workers,
+                tty=not quiet and sys.stderr.isatty(), executor=executor,
             )  # fmt: skip
             if not quiet and done.reused:
                 _err(f"reused {done.reused} stored scenario(s), computed {done.computed}")

@@ -564,3 +564,9 @@ def require_ok(result: RunResult) -> RunResult:
     if result.status != "ok":
         raise SimulationError(f"simulation failed: {result.reason}")
     return result
+
+
+def not_run(scenario: Scenario, reason: str) -> RunResult:
+    """A run of ``scenario`` that never produced a log (e.g. its Ray worker died): no log,
+    NaN energies, the scenario's whole-cycle window, status "failed" with ``reason``."""
+    return _result(scenario, 0.0, 0.0, {}, reason)

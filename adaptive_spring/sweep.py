@@ -35,6 +35,7 @@ from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Protocol
 
 from adaptive_spring.config import SweepConfig
 from adaptive_spring.errors import AspringError, clip
@@ -93,44 +94,112 @@ def _ratio(a: float, b: float) -> float:
     return a / b if b != 0 else float("nan")
 
 
+def spring_stages(
+    stands: list[Stand], scenarios: list[Scenario], labels: list[str], *,
+    cancel: threading.Event | None = None,
+) -> list[ScenarioOutcome]:  # fmt: skip
+    """Baseline, closed-form fit and spring re-run of several scenarios, ``scenarios[j]``
+    on ``stands[j]`` (distinct compiled models): one ``run_batch`` call per run kind over
+    all of them. Failures are recorded in the outcomes, never raised (only an
+    interruption is)."""
+    bases = run_batch([Job(st, sc) for st, sc in zip(stands, scenarios, strict=True)],
+                      cancel=cancel)  # fmt: skip
+    outs = [ScenarioOutcome(label, base) for label, base in zip(labels, bases, strict=True)]
+    for o in outs:
+        base = o.baseline
+        if base.status != "ok":
+            _fail(o, f"baseline: {base.reason}")
+            continue
+        o.fit = _fit_or_fail(
+            o,
+            lambda base=base: fit_spring(
+                alpha=base.windowed("alpha"), tau=base.windowed("tau_motor"), dt=base.dt,
+                K=base.scenario.K,
+            ),
+        )  # fmt: skip
+    ok = [(st, o) for st, o in zip(stands, outs, strict=True) if o.status == "ok"]
+    springs = run_batch([Job(st, o.baseline.scenario, k=o.fit.k, ref=o.fit.alpha0)
+                         for st, o in ok], cancel=cancel)  # fmt: skip
+    for (_, o), run in zip(ok, springs, strict=True):
+        o.spring = run
+        if run.status != "ok":
+            _fail(o, f"spring run: {run.reason}")
+    for o in outs:
+        o.row = table_row(o)
+    return outs
+
+
+def refine_stages(
+    stands: list[Stand], outs: list[ScenarioOutcome], *, cancel: threading.Event | None = None
+) -> list[ScenarioOutcome]:
+    """Refit on each spring re-run and re-run the refined springs (in place), ``outs[j]``
+    on ``stands[j]``: one ``run_batch`` call over all of them."""
+    for o in outs:
+        if o.status == "ok":
+            o.refit = _fit_or_fail(o, lambda o=o: refit(o.spring))
+    ok = [(st, o) for st, o in zip(stands, outs, strict=True) if o.status == "ok"]
+    refined = run_batch([Job(st, o.baseline.scenario, k=o.refit.k, ref=o.refit.alpha0)
+                         for st, o in ok], cancel=cancel)  # fmt: skip
+    for (_, o), run in zip(ok, refined, strict=True):
+        o.refined = run
+        if run.status != "ok":
+            _fail(o, f"refined run: {run.reason}")
+    for o in outs:
+        o.row = table_row(o)
+    return outs
+
+
 def spring_stage(
     stand: Stand, scenario: Scenario, label: str, *, cancel: threading.Event | None = None
 ) -> ScenarioOutcome:
-    """Baseline, closed-form fit and spring re-run of one scenario on one compiled model.
-    Failures are recorded in the outcome, never raised (only an interruption is)."""
-    (base,) = run_batch([Job(stand, scenario)], cancel=cancel)
-    o = ScenarioOutcome(label, base)
-    if base.status != "ok":
-        _fail(o, f"baseline: {base.reason}")
-    else:
-        o.fit = _fit_or_fail(
-            o,
-            lambda: fit_spring(
-                alpha=base.windowed("alpha"), tau=base.windowed("tau_motor"), dt=base.dt,
-                K=scenario.K,
-            ),
-        )  # fmt: skip
-    if o.status == "ok":
-        (o.spring,) = run_batch([Job(stand, scenario, k=o.fit.k, ref=o.fit.alpha0)], cancel=cancel)
-        if o.spring.status != "ok":
-            _fail(o, f"spring run: {o.spring.reason}")
-    o.row = table_row(o)
+    """``spring_stages`` of one scenario."""
+    (o,) = spring_stages([stand], [scenario], [label], cancel=cancel)
     return o
 
 
 def refine_stage(
     stand: Stand, o: ScenarioOutcome, *, cancel: threading.Event | None = None
 ) -> ScenarioOutcome:
-    """Refit on the spring re-run and re-run the refined spring (in place)."""
-    if o.status == "ok":
-        o.refit = _fit_or_fail(o, lambda: refit(o.spring))
-    if o.status == "ok":
-        sc = o.baseline.scenario
-        (o.refined,) = run_batch([Job(stand, sc, k=o.refit.k, ref=o.refit.alpha0)], cancel=cancel)
-        if o.refined.status != "ok":
-            _fail(o, f"refined run: {o.refined.reason}")
-    o.row = table_row(o)
+    """``refine_stages`` of one scenario."""
+    (o,) = refine_stages([stand], [o], cancel=cancel)
     return o
+
+
+def run_scenarios(
+    stands: list[Stand], scenarios: list[Scenario], labels: list[str], *, refine: bool,
+    cancel: threading.Event | None = None,
+    report: Callable[[str, ScenarioOutcome], None] | None = None,
+) -> list[ScenarioOutcome]:  # fmt: skip
+    """Every stage of several scenarios, ``scenarios[j]`` on ``stands[j]``: the spring
+    stage, then (``refine``) the refinement, each one ``run_batch`` call per run kind
+    over all of them. ``report(stage, outcome)`` ("spring", "refined") after each
+    stage. What both executors run: ``drive``'s threads one scenario at a time, the
+    Ray executor a chunk of scenarios per task."""
+    outs = spring_stages(stands, scenarios, labels, cancel=cancel)
+    if report is not None:
+        for o in outs:
+            report("spring", o)
+    if refine:
+        outs = refine_stages(stands, outs, cancel=cancel)
+        if report is not None:
+            for o in outs:
+                report("refined", o)
+    return outs
+
+
+def stage_line(stage: str, done: int, n: int, o: ScenarioOutcome, elapsed_s: float) -> str:
+    """The progress line of one scenario's finished stage ("spring" or "refined")."""
+    r = o.row
+    ratio = r["ratio"] if stage == "spring" else r["ratio_refined"]
+    k = r["k"] if stage == "spring" else r["k_refined"]
+    a0 = r["alpha0"] if stage == "spring" else r["alpha0_refined"]
+    return (f"[{stage} {done}/{n}] {o.label}: k={k:.3f} alpha0={a0:.3f} "
+            f"ratio={100 * ratio:.3f}% ({o.status}) {elapsed_s:.1f} s")  # fmt: skip
+
+
+def spooled(spool: str, o: ScenarioOutcome) -> bool:
+    """Whether the logs of ``o`` are kept under the spool policy ("all", "failed", "none")."""
+    return spool == "all" or (spool == "failed" and o.status != "ok")
 
 
 LINE_LIMIT = 100  # above this many scenarios, periodic progress lines replace per-scenario ones
@@ -211,23 +280,13 @@ def drive(
             done[stage] += 1
             if not (per_line or done[stage] == 1):
                 return
-            r = o.row
-            ratio = r["ratio"] if stage == "spring" else r["ratio_refined"]
-            k = r["k"] if stage == "spring" else r["k_refined"]
-            a0 = r["alpha0"] if stage == "spring" else r["alpha0_refined"]
-            say(
-                f"[{stage} {done[stage]}/{n}] {o.label}: k={k:.3f} alpha0={a0:.3f} "
-                f"ratio={100 * ratio:.3f}% ({o.status}) {time.perf_counter() - t0:.1f} s"
-            )
+            say(stage_line(stage, done[stage], n, o, time.perf_counter() - t0))
 
     def task(i: int) -> ScenarioOutcome:
         stand = stands.get()
         try:
-            o = spring_stage(stand, cfg.scenarios[i], cfg.labels[i], cancel=cancel)
-            report("spring", o)
-            if cfg.refine:
-                o = refine_stage(stand, o, cancel=cancel)
-                report("refined", o)
+            (o,) = run_scenarios([stand], [cfg.scenarios[i]], [cfg.labels[i]],
+                                 refine=cfg.refine, cancel=cancel, report=report)  # fmt: skip
         finally:
             stands.put(stand)
         if finish is not None:
@@ -349,6 +408,21 @@ def calibrate(scenario: Scenario) -> float:
     return physics_steps(short) / wall if wall > 0 else float("inf")
 
 
+class Executor(Protocol):
+    """Another way to run ``drive``'s work (``executor_ray.RayExecutor``): the scenarios
+    ``cfg.scenarios[i]``, ``i`` in ``indices``, each through ``run_scenarios``; then
+    ``finish(i, outcome)`` and ``on_outcome(i, outcome)`` in the calling thread, in
+    completion order. Outcomes whose logs ``spooled(spool, outcome)`` does not keep may
+    come back without them. Returns the wall time, s."""
+
+    def drive(
+        self, cfg: SweepConfig, indices: list[int],
+        on_outcome: Callable[[int, ScenarioOutcome], None], *,
+        progress: Callable[[str], None] | None, tty: bool,
+        finish: Callable[[int, ScenarioOutcome], None] | None, spool: str,
+    ) -> float: ...  # fmt: skip
+
+
 @dataclass
 class StoredSweep:
     """What ``run_stored`` did: ``rows[i]`` and ``keys[i]`` belong to ``cfg.scenarios[i]``
@@ -373,6 +447,7 @@ def run_stored(
     progress: Callable[[str], None] | None = None,
     nthread: int | None = None,
     tty: bool = False,
+    executor: Executor | None = None,
 ) -> StoredSweep:
     """Run the scenarios of ``cfg`` whose key the store lacks (all of them with
     ``fresh``), store each row as it finishes (only this thread writes the store), and
@@ -385,6 +460,11 @@ def run_stored(
     says the number of scenarios and simulated seconds, how many are stored, and an
     estimated wall time (``calibrate``); above ``REFUSE_ABOVE`` scenarios it refuses
     without ``yes``.
+
+    ``executor``: who runs the scenarios, ``drive``'s threads by default (``nthread``);
+    otherwise its ``drive`` (``Executor``), which calls ``finish`` and ``on_outcome`` in
+    this thread, so the store and the spool are still written here only (``nthread``
+    is then its worker count, for the estimate).
     """
     say = progress or (lambda _msg: None)
     n = len(cfg.scenarios)
@@ -419,7 +499,7 @@ def run_stored(
     )
 
     def finish(i: int, o: ScenarioOutcome) -> None:  # worker thread: spool the logs
-        if write_log is None or spool == "none" or (spool == "failed" and o.status == "ok"):
+        if write_log is None or not spooled(spool, o):
             return
         key = keys[i]
         for kind in ("baseline", "spring", "refined"):
@@ -431,7 +511,10 @@ def run_stored(
         store.put(keys[i], o.row)
 
     wall = 0.0
-    if todo:
+    if todo and executor is not None:  # e.g. executor_ray.RayExecutor: logs come back to here
+        wall = executor.drive(cfg, todo, keep, progress=progress, tty=tty, finish=finish,
+                              spool=spool if write_log is not None else "none")  # fmt: skip
+    elif todo:
         wall = drive(cfg, todo, keep, progress=progress, nthread=nthread, tty=tty, finish=finish)
     got = store.get_many(first)
     rows = []
