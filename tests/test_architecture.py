@@ -144,3 +144,45 @@ def test_layering_of_the_worker_and_the_protocol():
     }  # fmt: skip
     bench = {n for n in graph if n.startswith("adaptive_spring.bench.")}
     assert not (graph["adaptive_spring.bench.protocol"] & bench)
+
+
+def _ray_imports(path: Path) -> list[tuple[int, bool]]:
+    """(line, inside a function) of every import of ray in a file."""
+    found: list[tuple[int, bool]] = []
+
+    def visit(node: ast.AST, in_function: bool) -> None:
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            names = [node.module or ""]
+        if any(n.split(".")[0] == "ray" for n in names):
+            found.append((node.lineno, in_function))
+        inner = in_function or isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+        for child in ast.iter_child_nodes(node):
+            visit(child, inner)
+
+    visit(ast.parse(path.read_text()), False)
+    return found
+
+
+def test_ray_is_imported_only_by_the_executor_and_only_lazily():
+    for name, path in _modules().items():
+        found = _ray_imports(path)
+        if name == "adaptive_spring.executor_ray":
+            assert found, "the Ray executor no longer imports ray: update this test"
+            assert all(lazy for _, lazy in found), f"{name} imports ray at module level"
+        else:
+            assert not found, f"{name} imports ray (line {found[0][0]}): only executor_ray may"
+
+
+def test_importing_the_package_and_the_executor_does_not_load_ray():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, adaptive_spring.cli, adaptive_spring.sweep, adaptive_spring.executor_ray\n"
+        "assert 'ray' not in sys.modules, 'ray was loaded'\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert p.returncode == 0, p.stderr[-2000:]
