@@ -298,3 +298,19 @@ sys.exit(main(["sweep", {str(cfg)!r}, "--out", {str(tmp_path / "o")!r}, "--execu
                        cwd=ROOT, timeout=120)  # fmt: skip
     assert p.returncode == 2, p.stderr
     assert p.stderr == "error: --executor ray needs Ray: pip install 'aspring[ray]'\n", p.stderr
+
+
+def test_a_worker_with_other_versions_refuses_its_chunk(tmp_path):
+    from adaptive_spring.errors import AspringError
+    from adaptive_spring.executor_ray import run_chunk
+    from adaptive_spring.store import key_context
+
+    cfg = load_config(write(tmp_path, GRID))
+    chunk = [(0, cfg.scenarios[0], cfg.labels[0])]
+    driver = {**key_context(refine=cfg.refine), "mujoco": "0.0.0-driver"}
+    with pytest.raises(AspringError, match=r"differs from the driver: mujoco .*'0\.0\.0-driver'"):
+        run_chunk(chunk, refine=cfg.refine, spool="none", context=driver)
+    # with the driver's own context the same chunk runs, its logs dropped (spool none)
+    ((i, o),) = run_chunk(chunk, refine=cfg.refine, spool="none",
+                          context=key_context(refine=cfg.refine))  # fmt: skip
+    assert i == 0 and o.status == "ok" and o.baseline.log == {} and o.row["k"] > 0
