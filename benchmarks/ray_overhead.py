@@ -1,7 +1,7 @@
 """The Ray executor's overhead: one grid of about N scenarios with the local executor and
 with ``--executor ray`` on a local Ray instance, in one run.
 
-    .venv/bin/python benchmarks/ray_overhead.py --n 200 [--duration 10 --warmup 5]
+    .venv/bin/python benchmarks/ray_overhead.py --n 200 [--duration 10 --warmup 5] [--repeat R]
 
 Each sweep runs in a child process (``aspring sweep --no-plots --logs none --fresh``,
 all cores: ``--threads`` for local, ``--workers`` for Ray). Wall time is the child's
@@ -11,8 +11,9 @@ alone. CPU time is that of the child's whole process tree (driver, Ray's GCS, ra
 and workers): the user + system time of every process under the child, read from
 /proc every 0.1 s (a process's last reading counts; the few short-lived helpers that
 end between two readings are missed) and, for those the child reaped, from its
-rusage, whichever is larger. The two tables must be equal (max relative difference
-printed).
+rusage, whichever is larger. With ``--repeat R`` the two run R times, interleaved and
+in alternating order (the machine's load drifts), and the medians are compared. The
+tables must be equal (max relative difference over all runs printed).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import csv
 import math
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -109,28 +111,36 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=200, help="scenarios (rounded to a grid)")
     ap.add_argument("--duration", type=float, default=10.0, help="logged s per run")
     ap.add_argument("--warmup", type=float, default=5.0, help="warmup_min, s")
+    ap.add_argument("--repeat", type=int, default=1, help="interleaved pairs (medians)")
     a = ap.parse_args()
     cores = os.cpu_count() or 1
+    res: dict[str, list] = {"local": [], "ray": []}
     with tempfile.TemporaryDirectory(prefix="ray_overhead.") as tmp:
         cfg = Path(tmp) / "scale.yaml"
         cfg.write_text(grid_config(a.n, duration=a.duration, warmup=a.warmup))
         base = [sys.executable, "-m", "adaptive_spring", "sweep", str(cfg), "--no-plots",
                 "--logs", "none", "--fresh"]  # fmt: skip
-        res = {}
-        for name, extra in (("local", ["--threads", str(cores)]),
-                            ("ray", ["--executor", "ray", "--workers", str(cores)])):  # fmt: skip
-            out = Path(tmp) / name
-            wall, cpu, err = child([*base, "--out", str(out), *extra])
-            done = re.search(r"^done: (\d+) scenarios in ([\d.]+) s", err, re.M)
-            res[name] = (wall, cpu, float(done[2]) if done else math.nan, rows(out / "table.csv"))
-    n = len(res["local"][3])
+        for rep in range(a.repeat):
+            pair = (("local", ["--threads", str(cores)]),
+                    ("ray", ["--executor", "ray", "--workers", str(cores)]))  # fmt: skip
+            for name, extra in pair if rep % 2 == 0 else pair[::-1]:  # alternate the order
+                out = Path(tmp) / name
+                wall, cpu, err = child([*base, "--out", str(out), *extra])
+                done = re.search(r"^done: (\d+) scenarios in ([\d.]+) s", err, re.M)
+                sim = float(done[2]) if done else math.nan
+                res[name].append((wall, cpu, sim, rows(out / "table.csv")))
+                print(f"{name:5s} run {rep + 1}: wall {wall:.2f} s (simulating {sim:.2f} s), "
+                      f"CPU {cpu:.2f} s", flush=True)  # fmt: skip
+    n = len(res["local"][0][3])
     print(f"grid: {n} scenarios, duration {a.duration:g} s, warmup_min {a.warmup:g} s, "
-          f"{cores} cores")  # fmt: skip
-    for name, (wall, cpu, sim, _) in res.items():
+          f"{cores} cores, {a.repeat} interleaved pair(s), medians:")  # fmt: skip
+    med = {k: [statistics.median(r[j] for r in v) for j in range(3)] for k, v in res.items()}
+    for name, (wall, cpu, sim) in med.items():
         print(f"{name:5s}: wall {wall:.2f} s (simulating {sim:.2f} s), CPU {cpu:.2f} s")
-    (lw, lc, ls, lr), (rw, rc, rs, rr) = res["local"], res["ray"]
+    (lw, lc, ls), (rw, rc, rs) = med["local"], med["ray"]
     print(f"ray/local: wall {rw / lw:.3f} (simulating part {rs / ls:.3f}), CPU {rc / lc:.3f}")
-    print(f"tables: max relative difference {max_rel_diff(lr, rr):.3g}")
+    diff = max(max_rel_diff(res["local"][0][3], r[3]) for r in res["ray"] + res["local"])
+    print(f"tables: max relative difference {diff:.3g}")
 
 
 if __name__ == "__main__":
