@@ -92,6 +92,10 @@ RUN_KINDS = ("baseline", "spring", "refined")
 
 def need_ray() -> Any:
     """The ``ray`` module, or an AspringError saying how to install it."""
+    # read when ray is imported: no usage reports, and no C++ stack dump on SIGTERM
+    # (the CLI turns SIGTERM into one "interrupted" line)
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    os.environ.setdefault("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", "1")
     try:
         import ray
     except ImportError:
@@ -248,7 +252,6 @@ class RayExecutor:
 
     def _start(self) -> RayExecutor:
         ray = need_ray()
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no phoning home
         quiet = {"logging_level": logging.ERROR, "log_to_driver": False}
         if self.address is None:
             ncpu = self._want_workers or os.cpu_count() or 1

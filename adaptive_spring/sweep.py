@@ -16,7 +16,9 @@ Scenarios run in parallel threads, one per core, each scenario (both stages) in 
 on one of the threads' compiled models (``mujoco.rollout`` releases the GIL while it
 steps). ``drive`` hands each finished scenario to the calling thread at once and keeps
 no more than ``2 * threads`` scenarios queued or running, so memory is bounded by the
-experiments in flight whatever the grid.
+experiments in flight whatever the grid. ``run_scenarios`` is the stage code of every
+executor: ``drive``'s threads run it one scenario at a time, the Ray executor
+(``executor_ray``, through ``run_stored(executor=...)``) over chunks of scenarios.
 
 Interruption: a KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one by the CLI)
 while the sweep waits for its threads cancels every queued scenario and stops the

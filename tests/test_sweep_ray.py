@@ -193,7 +193,8 @@ def test_a_scenario_whose_worker_dies_twice_is_stored_failed(cluster, tmp_path):
 
 
 # -- interruption --------------------------------------------------------------------------
-def test_ctrl_c_stops_the_sweep_and_shuts_its_local_instance_down(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_stops_the_sweep_and_shuts_its_local_instance_down(tmp_path, sig):
     cfg = write(tmp_path, SLOW.replace("duration: 4.0", "duration: 30.0"))
     out = tmp_path / "o"
     proc = subprocess.Popen(
@@ -216,7 +217,8 @@ def test_ctrl_c_stops_the_sweep_and_shuts_its_local_instance_down(tmp_path):
         assert running.wait(WAIT_S), "".join(lines)
         ray_procs = descendants(proc.pid)
         assert ray_procs, "the local Ray instance has no processes"
-        proc.send_signal(signal.SIGINT)
+        before = len(lines)
+        proc.send_signal(sig)
         rc = proc.wait(timeout=120)
     finally:
         if proc.poll() is None:
@@ -224,7 +226,7 @@ def test_ctrl_c_stops_the_sweep_and_shuts_its_local_instance_down(tmp_path):
             proc.wait()
     reader.join(timeout=30)
     assert rc == 130, "".join(lines)
-    assert lines[-1] == "interrupted\n", "".join(lines)
+    assert lines[before:] == ["interrupted\n"], "".join(lines)  # nothing else, no stack dump
     deadline = time.monotonic() + 120
     while left := [p for p in ray_procs if alive(p)]:
         assert time.monotonic() < deadline, f"Ray processes left running: {left}"
