@@ -276,12 +276,15 @@ def test_an_address_that_never_answers_as_ray_is_refused_in_bounded_time(tmp_pat
                 "from adaptive_spring.errors import AspringError\n"
                 f"try:\n    RayExecutor(address={addr!r}, start_timeout_s=3).start()\n"
                 "except AspringError as e:\n    print(e)\n    sys.exit(2)\n")  # fmt: skip
+        env = {**os.environ, "TMPDIR": str(tmp_path)}  # where Ray's messages go
         p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                           cwd=ROOT, timeout=120)  # fmt: skip
+                           cwd=ROOT, timeout=120, env=env)  # fmt: skip
     assert p.returncode == 2, p.stderr[-2000:]
     assert p.stdout.startswith(f"--address {addr}: cannot join the Ray cluster: no answer "
                                "from Ray within 3 s"), p.stdout  # fmt: skip
-    assert p.stderr == "", p.stderr  # Ray's own retries went to its log file
+    assert p.stderr == "", p.stderr  # Ray's own retries went to its log file, named
+    (log,) = tmp_path.glob("aspring-ray-*.log")
+    assert str(log) in p.stdout
 
 
 def test_without_ray_the_executor_says_what_to_install(tmp_path):
