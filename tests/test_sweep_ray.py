@@ -19,6 +19,7 @@ import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -131,6 +132,20 @@ def test_ray_table_equals_the_local_executors(tmp_path):
     p = aspring("sweep", str(cfg), "--out", str(tmp_path / "ray"), "--no-plots")
     assert p.returncode == 0, p.stderr[-2000:]
     assert "8 already stored (reused), 0 to compute" in p.stderr
+
+
+def test_ray_workers_run_the_given_stand(cluster, tmp_path):
+    from adaptive_spring.stand_params import default_stand
+
+    cfg = load_config(write(tmp_path, "name: st\nbase: {duration: 2.0, warmup_min: 1.0}\n"
+                                      "grid: {m: [3, 5]}\n"))  # fmt: skip
+    heavy = replace(default_stand(), shin_mass=0.5, knee_damping=0.05)
+    with RayExecutor(address=cluster) as ex:
+        got = run_stored(cfg, Store(tmp_path / "ray"), executor=ex, nthread=ex.workers,
+                         stand=heavy)  # fmt: skip
+    same_rows(got.rows, run_stored(cfg, Store(tmp_path / "local"), stand=heavy).rows)
+    built_in = run_stored(cfg, Store(tmp_path / "built-in")).rows
+    assert all(abs(a["k"] - b["k"]) > 1e-3 for a, b in zip(got.rows, built_in, strict=True))
 
 
 # -- faults ------------------------------------------------------------------------------
