@@ -352,8 +352,15 @@ def heat_map(rows: list[dict], layout: MapLayout, column: str, path: str) -> Non
     name, unit, scale = _MAP_LABELS[column]
     vals = map_values(rows, layout, column) * scale
     nr, nc, ny, nx = vals.shape
-    w, h = 0.45 * nx + 1.3, 0.35 * ny + 1.0
-    fig = _figure(figsize=(min(16.0, nc * w + 1.2), min(16.0, nr * h + 0.9)))
+    held = ", ".join(f"{a}={v:g}" for a, v in layout.held.items())
+    title = f"{name}" + (f" ({held})" if held else "") + "; blank: failed"
+    # Sizes in inches: the panels, a left margin for the y labels, a right margin for
+    # the colour bar and its label, and at least the width of the title (fontsize 8
+    # is about 0.075 in per character), so nothing is cut off however small the grid.
+    w, h = 0.45 * nx + 0.3, 0.35 * ny + 0.45
+    left_in, right_in, bottom_in, top_in = 0.75, 1.15, 0.5, 0.55
+    width = min(16.0, max(nc * w + left_in + right_in, 0.075 * len(title) + 0.4))
+    fig = _figure(figsize=(width, min(16.0, nr * h + bottom_in + top_in)))
     axes = fig.subplots(nr, nc, squeeze=False, sharex=True, sharey=True)
     finite = vals[np.isfinite(vals)]
     lo, hi = (finite.min(), finite.max()) if finite.size else (0.0, 1.0)
@@ -390,12 +397,12 @@ def heat_map(rows: list[dict], layout: MapLayout, column: str, path: str) -> Non
         ax.set_xlabel(_axis_label(layout.x), fontsize=7)
     for ax in axes[:, 0]:
         ax.set_ylabel(_axis_label(layout.y), fontsize=7)
-    held = ", ".join(f"{a}={v:g}" for a, v in layout.held.items())
-    fig.suptitle(f"{name}" + (f" ({held})" if held else "") + "; blank: failed", fontsize=8)
-    bottom, top = 0.5 / fig.get_figheight(), 1 - 0.45 / fig.get_figheight()
-    fig.subplots_adjust(left=0.9 / fig.get_figwidth(), right=0.86, bottom=bottom, top=top,
+    fig.suptitle(title, fontsize=8)
+    fw, fh = fig.get_figwidth(), fig.get_figheight()
+    bottom, top = bottom_in / fh, 1 - top_in / fh
+    fig.subplots_adjust(left=left_in / fw, right=1 - right_in / fw, bottom=bottom, top=top,
                         wspace=0.08, hspace=0.3)  # fmt: skip
-    cax = fig.add_axes((0.88, bottom, 0.025, top - bottom))
+    cax = fig.add_axes((1 - (right_in - 0.15) / fw, bottom, 0.15 / fw, top - bottom))
     cbar = fig.colorbar(mesh, cax=cax)
     cbar.set_label(f"{column} ({unit})", fontsize=7)
     cbar.ax.tick_params(labelsize=6)
