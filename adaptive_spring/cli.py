@@ -70,6 +70,11 @@ def sweep(
     yes: Annotated[
         bool, typer.Option("--yes", help="run a sweep of more than 100000 scenarios")
     ] = False,
+    plots_only: Annotated[
+        bool,
+        typer.Option("--plots-only",
+                     help="simulate nothing: write the results and figures from the store"),
+    ] = False,
     *,
     scenario: dict,  # scenario fields given on the command line: they override the config
 ) -> None:
@@ -77,12 +82,17 @@ def sweep(
 
     Scenario options (--m, --T, --timestep, ...) override that field in every scenario.
     Each finished scenario is stored in <out>.store/ at once: a re-run computes only the
-    scenarios not stored yet (--fresh: all of them)."""
+    scenarios not stored yet (--fresh: all of them). --plots-only draws from the store
+    and refuses if a scenario is missing there."""
+    if plots_only and not plots:
+        raise AspringError("--plots-only draws the figures: it cannot be used with --no-plots")
+    if plots_only and fresh:
+        raise AspringError("--plots-only simulates nothing: it cannot be used with --fresh")
     # Fork the plot worker first, so matplotlib loads beside MuJoCo and the simulations.
     plotter = PlotWorker.start(preload="adaptive_spring.plots:warm_up") if plots else None
     try:
         _sweep(config, out, check, rtol, threads, quiet, plotter, scenario,
-               fresh=fresh, logs=logs, yes=yes)  # fmt: skip
+               fresh=fresh, logs=logs, yes=yes, plots_only=plots_only)  # fmt: skip
     finally:
         if plotter is not None:
             plotter.close()
@@ -101,6 +111,7 @@ def _sweep(
     fresh: bool,
     logs: str | None,
     yes: bool,
+    plots_only: bool = False,
 ) -> None:
     from adaptive_spring.config import load_config
     from adaptive_spring.io import ResultDir
@@ -124,11 +135,6 @@ def _sweep(
         log_policy(logs, 0)  # a bad --logs is refused before the config is read
     t0 = time.perf_counter()
     cfg = load_config(config, overrides=overrides)
-    if cfg.springs is not None:  # refused rather than silently ignored
-        raise AspringError(
-            f"{config}: springs: the spring-grid landscape is not run by `aspring sweep` yet; "
-            "use adaptive_spring.landscape.run_landscape (see ARCHITECTURE.md)"
-        )
     n = len(cfg.scenarios)
     policy = log_policy(logs, n)
     figures = plotter is not None and n <= LOGS_DEFAULT_LIMIT  # per-scenario panels
@@ -142,14 +148,18 @@ def _sweep(
                 cfg, store, fresh=fresh, spool="all" if figures else policy, write_log=write_run,
                 yes=yes,
                 progress=None if quiet else _err, nthread=threads,
-                tty=not quiet and sys.stderr.isatty(),
+                tty=not quiet and sys.stderr.isatty(), compute=not plots_only,
             )  # fmt: skip
             if not quiet and done.reused:
                 _err(f"reused {done.reused} stored scenario(s), computed {done.computed}")
             info = {"folder": str(store.dir), "reused": done.reused, "computed": done.computed}
+            if cfg.springs is not None:
+                info.update(landscape_reused=done.points_reused,
+                            landscape_computed=done.points_computed)  # fmt: skip
             written = write_results(
                 cfg, done.rows, done.keys, store, stage.path, logs=policy, figures=figures,
                 wall_s=time.perf_counter() - t0, store_info=info, plotter=plotter,
+                points=done.points,
             )  # fmt: skip
         except BaseException:
             if plotter is not None:  # stop drawing before the staging folder goes

@@ -14,16 +14,18 @@ in grid order: k outer, alpha0 inner. ``plots.draw_landscape`` draws
 ``fig_landscape_<label>.png`` from these rows and the scenario's table row (its
 closed-form and refined springs).
 
-Runs go ``nthread`` at a time, each on its own compiled ``Stand``; only the energy of
-a run is kept, never its log, so memory does not grow with the grid. A stop request
-(``experiment.STOP`` or ``cancel``) raises ``experiment.Interrupted`` within one
-rollout chunk.
+``run_springs`` is the same for any list of springs (the sweep runs only the springs
+its store lacks). Runs go ``nthread`` at a time, each on its own compiled ``Stand``;
+only the energy of a run is kept, never its log, so memory does not grow with the
+grid. A stop request (``experiment.STOP`` or ``cancel``) raises
+``experiment.Interrupted`` within one rollout chunk.
 """
 
 from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -80,6 +82,31 @@ class Landscape:
         return float(self.k[i]), float(self.alpha0[j]), float(self.E[i, j])
 
 
+def run_springs(
+    scenario: Scenario,
+    springs: Sequence[tuple[float, float]],
+    *,
+    stands: list[Stand],
+    cancel: threading.Event | None = None,
+) -> list[dict]:
+    """Simulate ``scenario`` once with each (k, alpha0) of ``springs``, ``len(stands)``
+    runs at a time (one per stand), and return one dict per spring, in order:
+    ``LANDSCAPE_COLUMNS`` less ``label`` (k in N*m/rad, alpha0 in rad, E in J, P in W,
+    status, reason). A stand keeps the last spring it ran."""
+    from adaptive_spring.experiment import Job, run_batch
+
+    out = []
+    n = len(stands)
+    for c0 in range(0, len(springs), n):
+        chunk = springs[c0 : c0 + n]
+        jobs = [Job(stand, scenario, k=float(k), ref=float(a))
+                for stand, (k, a) in zip(stands, chunk, strict=False)]  # fmt: skip
+        for (k, a), res in zip(chunk, run_batch(jobs, nthread=n, cancel=cancel), strict=True):
+            out.append({"k": float(k), "alpha0": float(a), "E": res.E, "P": res.P,
+                        "status": res.status, "reason": res.reason})  # fmt: skip
+    return out
+
+
 def run_landscape(
     scenario: Scenario,
     springs: SpringGrid,
@@ -95,30 +122,22 @@ def run_landscape(
     ``stands``: compiled stands to run on (one run per stand at a time; ``nthread`` is
     then their number), e.g. the one a sweep thread holds; default: new ones. A stand
     keeps the last spring it ran."""
-    from adaptive_spring.experiment import Job, run_batch
     from adaptive_spring.model import Stand
 
     scenario.validate()
     pairs = [(i, j) for i in range(len(springs.k)) for j in range(len(springs.alpha0))]
-    if stands:
-        nthread = len(stands)
-    else:
+    if not stands:
         nthread = max(1, min((os.cpu_count() or 1) if not nthread else nthread, len(pairs)))
         stands = [Stand() for _ in range(nthread)]
+    points = run_springs(scenario, [(springs.k[i], springs.alpha0[j]) for i, j in pairs],
+                         stands=stands, cancel=cancel)  # fmt: skip
     shape = (len(springs.k), len(springs.alpha0))
     E, P = np.full(shape, np.nan), np.full(shape, np.nan)
     status = [[""] * shape[1] for _ in range(shape[0])]
     reason = [[""] * shape[1] for _ in range(shape[0])]
-    for c0 in range(0, len(pairs), nthread):
-        chunk = pairs[c0 : c0 + nthread]
-        jobs = [
-            Job(stand, scenario, k=springs.k[i], ref=springs.alpha0[j])
-            for stand, (i, j) in zip(stands, chunk, strict=False)
-        ]
-        for (i, j), res in zip(chunk, run_batch(jobs, nthread=nthread, cancel=cancel),
-                               strict=True):  # fmt: skip
-            E[i, j], P[i, j] = res.E, res.P
-            status[i][j], reason[i][j] = res.status, res.reason
+    for (i, j), p in zip(pairs, points, strict=True):
+        E[i, j], P[i, j] = p["E"], p["P"]
+        status[i][j], reason[i][j] = p["status"], p["reason"]
     return Landscape(
         label, scenario, np.array(springs.k, float), np.array(springs.alpha0, float),
         E, P, status, reason,

@@ -11,10 +11,16 @@ of an existing folder belong to the results, the others are carried over).
 - ``fig_torque_angle.png`` (the paper's Fig. 2: knee torque against knee angle with
   and without the spring), ``fig_torque_cycle.png`` (torque over one cycle),
   ``fig_energy.png`` (energy bars).
+- ``fig_map_{k,alpha0,ratio}.png``: heat maps of a grid (``plots``).
+- ``landscape.csv`` (a config with ``springs:``): one row per scenario and spring,
+  columns ``landscape.LANDSCAPE_COLUMNS`` (label, k, alpha0, E, P, status, reason), k
+  outer and alpha0 inner; ``fig_landscape_<label>.png`` draws each scenario's rows with
+  its closed-form and refined springs marked (sweeps of up to 100 scenarios).
 - ``results.parquet``: the rows of ``table.csv``, typed (label/status/reason strings,
   n_cycles and window indices int64, the rest float64).
 - ``metadata.json``: config and its hash, package versions, git commit, model hash,
-  conventions, timing, and ``store`` (its folder, scenarios reused and computed).
+  conventions, timing, and ``store`` (its folder, scenarios reused and computed, and
+  with a spring grid ``landscape_reused`` and ``landscape_computed`` runs).
 
 Every file is written from the sweep's store (``store``), not from runs held in
 memory: the logs are the spooled ones, linked in.
@@ -46,6 +52,7 @@ CHECK_COLUMNS = ("ratio", "k", "alpha0")
 KEY_COLUMNS = ("m", "T", "A", "h0")
 RESULT_FILES = (
     "table.csv", "table.md", "table.tex", "metadata.json", "results.parquet", "logs",
+    "landscape.csv",
 )  # fmt: skip
 
 
@@ -236,14 +243,15 @@ def stored_cases(cfg: SweepConfig, rows: list[dict], keys: list[str], store: Sto
 def write_results(
     cfg: SweepConfig, rows: list[dict], keys: list[str], store: Store, out_dir: Path, *,
     logs: str, figures: bool, wall_s: float, store_info: dict,
-    plotter: PlotWorker | None = None,
+    plotter: PlotWorker | None = None, points: list[dict] | None = None,
 ) -> list[Path]:  # fmt: skip
     """Write every result file into ``out_dir`` (a ``ResultDir`` staging folder, in the
     CLI) from the stored rows (``rows[i]`` is scenario ``i``, key ``keys[i]``); returns
     their paths. ``logs`` ("all", "failed", "none") picks the scenarios whose spooled
     logs are linked into ``logs/``. ``figures`` and ``plotter`` (a started
     ``PlotWorker``): draw the PNGs from the spooled logs while this process writes the
-    rest."""
+    rest. ``points``: the landscape rows of a spring grid (``landscape.csv`` and, with
+    ``figures``, ``fig_landscape_<label>.png``)."""
     out_dir = Path(out_dir)
     written = []
     if logs != "none":
@@ -269,6 +277,13 @@ def write_results(
             pngs.append(out_dir / name)
     if plotter is not None:  # maps come from the rows alone, whatever the sweep's size
         pngs += plots.submit_maps(plotter, cfg, rows, out_dir)
+    if plotter is not None and figures and points:
+        pngs += plots.submit_landscapes(plotter, points, rows=rows, out_dir=out_dir)
+    if points:
+        from adaptive_spring.landscape import landscape_csv
+
+        atomic_write(out_dir / "landscape.csv", landscape_csv(points))
+        written.append(out_dir / "landscape.csv")
     caption = (
         f"aspring sweep {cfg.name}: Joule energy (K = {cfg.scenarios[0].K}) over "
         "whole cycles of a 10 s log at 100 Hz, MuJoCo twin."

@@ -16,8 +16,15 @@ the spring stages (``refine``), the model file's SHA-256, the versions of asprin
 mujoco, and ``STORE_FORMAT``. The label is not part of it (the table's label comes
 from the config), so a scenario listed twice is computed once.
 
+Spring-grid landscapes (a config's ``springs:``): one row per (scenario, spring) in the
+table ``landscape``, keyed by ``landscape_key``: the scenario's fields, the model,
+the versions and the spring (k, alpha0), but not ``refine`` (a landscape run does not
+depend on it). A resumed sweep reuses the stored points, and a changed spring grid
+computes only the springs not stored yet.
+
 Writes: only the sweep's driver thread writes, one transaction per finished scenario
-(``INSERT OR REPLACE`` on the primary key: never a duplicate row). WAL with
+or per scenario's landscape (``INSERT OR REPLACE`` on the primary key: never a
+duplicate row). WAL with
 ``synchronous=NORMAL`` keeps every committed row across a ``kill -9`` of the process
 (a power loss may lose the last transactions, never corrupt the file).
 """
@@ -64,6 +71,13 @@ def scenario_key(scenario: Scenario, context: dict) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
+def landscape_key(scenario: Scenario, context: dict, *, k: float, alpha0: float) -> str:
+    """The content key of one landscape run: ``scenario`` with the spring (k, alpha0),
+    under ``context`` less its ``refine`` (64 hex digits)."""
+    ctx = {**context, "refine": None, "spring": [float(k), float(alpha0)]}
+    return scenario_key(scenario, ctx)
+
+
 def store_dir(out_dir: Path) -> Path:
     """The store of the results folder ``out_dir``: ``<out_dir>.store`` beside it."""
     out_dir = Path(out_dir).absolute()
@@ -93,15 +107,19 @@ class Store:
                 db.execute(
                     "CREATE TABLE IF NOT EXISTS rows (key TEXT PRIMARY KEY, row TEXT NOT NULL)"
                 )
+                db.execute(
+                    "CREATE TABLE IF NOT EXISTS landscape (key TEXT PRIMARY KEY, row TEXT NOT NULL)"
+                )
             except (OSError, sqlite3.Error) as e:
                 raise InputError(f"{self.dir}: cannot open the sweep's store: {e}") from None
             self.db = db
         return self.db
 
-    def keys(self) -> set[str]:
+    def keys(self, table: str = "rows") -> set[str]:
+        """The stored keys of ``table`` ("rows" or "landscape")."""
         if self.db is None:
             return set()
-        return {k for (k,) in self.db.execute("SELECT key FROM rows")}
+        return {k for (k,) in self.db.execute(f"SELECT key FROM {_table(table)}")}
 
     def put(self, key: str, row: dict) -> None:
         """Store one finished scenario's row (one transaction; replaces the key's row)."""
@@ -109,7 +127,20 @@ class Store:
             "INSERT OR REPLACE INTO rows (key, row) VALUES (?, ?)", (key, json.dumps(row))
         )
 
-    def get_many(self, keys: Iterable[str]) -> dict[str, dict]:
+    def put_points(self, points: dict[str, dict]) -> None:
+        """Store landscape rows (key -> row) in one transaction."""
+        db = self._open()
+        db.execute("BEGIN")  # the connection autocommits otherwise
+        try:
+            db.executemany("INSERT OR REPLACE INTO landscape (key, row) VALUES (?, ?)",
+                           [(k, json.dumps(r)) for k, r in points.items()])  # fmt: skip
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+        db.execute("COMMIT")
+
+    def get_many(self, keys: Iterable[str], table: str = "rows") -> dict[str, dict]:
+        """key -> stored row of ``table`` ("rows" or "landscape") for the stored keys."""
         out: dict[str, dict] = {}
         if self.db is None:
             return out
@@ -117,7 +148,7 @@ class Store:
         for i in range(0, len(keys), 500):
             part = keys[i : i + 500]
             marks = ",".join("?" * len(part))
-            sql = f"SELECT key, row FROM rows WHERE key IN ({marks})"
+            sql = f"SELECT key, row FROM {_table(table)} WHERE key IN ({marks})"
             for k, text in self.db.execute(sql, part):
                 out[k] = json.loads(text)
         return out
@@ -134,3 +165,9 @@ class Store:
         if self.db is not None:
             self.db.close()
             self.db = None
+
+
+def _table(name: str) -> str:
+    if name not in ("rows", "landscape"):
+        raise ValueError(f"no store table {name!r}")
+    return name

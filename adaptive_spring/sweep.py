@@ -41,7 +41,7 @@ from adaptive_spring.errors import AspringError, clip
 from adaptive_spring.experiment import Job, RunResult, Scenario, run_batch
 from adaptive_spring.fit import SpringFit, fit_spring
 from adaptive_spring.model import Stand
-from adaptive_spring.store import Store, key_context, scenario_key
+from adaptive_spring.store import Store, key_context, landscape_key, scenario_key
 
 TABLE_COLUMNS = (
     "label", "m", "T", "A", "h0", "E0", "Ea", "k", "alpha0", "ratio", "P0", "Pa", "ratio_pred",
@@ -360,6 +360,9 @@ class StoredSweep:
     reused: int
     computed: int
     wall_s: float
+    points: list[dict] = field(default_factory=list)  # landscape rows, config order
+    points_reused: int = 0
+    points_computed: int = 0
 
 
 def run_stored(
@@ -373,10 +376,19 @@ def run_stored(
     progress: Callable[[str], None] | None = None,
     nthread: int | None = None,
     tty: bool = False,
+    compute: bool = True,
 ) -> StoredSweep:
     """Run the scenarios of ``cfg`` whose key the store lacks (all of them with
     ``fresh``), store each row as it finishes (only this thread writes the store), and
     return every row from the store.
+
+    With a spring grid (``cfg.springs``), then the landscape stage (``landscapes``):
+    every spring of the grid for every distinct scenario, the points the store lacks
+    (all with ``fresh``) computed and stored scenario by scenario.
+
+    ``compute=False`` (``--plots-only``) simulates nothing: it raises AspringError if
+    any scenario or landscape point is missing from the store, and otherwise returns
+    the stored rows (logs are not required; figures use those that were spooled).
 
     ``spool`` ("all", "failed", "none"): whose logs ``write_log(run, path)`` (in the
     worker thread; ``report.write_run`` in the CLI) keeps in the store's log folder (a
@@ -400,22 +412,45 @@ def run_stored(
     stored = set() if fresh else store.keys()
 
     def reusable(k: str) -> bool:
-        wants = spool == "all" and write_log is not None
+        wants = spool == "all" and write_log is not None and compute
         return k in stored and (not wants or store.log_path(k, "baseline").is_file())
 
     todo = [i for k, i in first.items() if not reusable(k)]
     reused = len(first) - len(todo)
+    # the landscape stage: (scenario index, springs the store lacks) per distinct scenario
+    springs = spring_list(cfg)
+    pkeys = {
+        k: [landscape_key(cfg.scenarios[i], ctx, k=ka[0], alpha0=ka[1]) for ka in springs]
+        for k, i in first.items()
+    } if springs else {}  # fmt: skip
+    pstored = set() if fresh or not springs else store.keys("landscape")
+    ptodo = [(i, [j for j, pk in enumerate(pkeys[k]) if pk not in pstored])
+             for k, i in first.items() if springs]  # fmt: skip
+    ptodo = [(i, js) for i, js in ptodo if js]
+    n_points = sum(len(js) for _, js in ptodo)
+    if not compute and (todo or n_points):
+        raise AspringError(
+            f"--plots-only: {len(todo)} of {len(first)} scenario(s) and {n_points} landscape "
+            f"run(s) are not in the store {store.dir}: run the sweep without --plots-only first"
+        )
     runs = 3 if cfg.refine else 2
-    sim_s = sum(runs * (s.warmup + s.duration) for s in cfg.scenarios)
-    workers = max(1, min((os.cpu_count() or 1) if not nthread else nthread, max(len(todo), 1)))
+    sim_s = sum((runs + len(springs)) * (s.warmup + s.duration) for s in cfg.scenarios)
+    workers = max(1, min((os.cpu_count() or 1) if not nthread else nthread,
+                         max(len(todo) + n_points, 1)))  # fmt: skip
     estimate = ""
-    if todo:
-        rate = calibrate(cfg.scenarios[todo[0]])
+    if todo or n_points:
+        rate = calibrate(cfg.scenarios[todo[0] if todo else ptodo[0][0]])
         steps = sum(runs * physics_steps(cfg.scenarios[i]) for i in todo)
+        steps += sum(len(js) * physics_steps(cfg.scenarios[i]) for i, js in ptodo)
         estimate = f", estimated {steps / rate / workers:.3g} s on {workers} thread(s)"
+    land = ""
+    if springs:
+        land = (f"; spring grid: {len(springs)} spring(s) per scenario, "
+                f"{len(first) * len(springs) - n_points} landscape run(s) stored, "
+                f"{n_points} to compute")  # fmt: skip
     say(
         f"plan: {n} scenarios ({len(first)} distinct), {sim_s:.4g} simulated s; "
-        f"{reused} already stored (reused), {len(todo)} to compute{estimate}"
+        f"{reused} already stored (reused), {len(todo)} to compute{land}{estimate}"
     )
 
     def finish(i: int, o: ScenarioOutcome) -> None:  # worker thread: spool the logs
@@ -433,8 +468,68 @@ def run_stored(
     wall = 0.0
     if todo:
         wall = drive(cfg, todo, keep, progress=progress, nthread=nthread, tty=tty, finish=finish)
+    if ptodo:
+        wall += landscapes(cfg, ptodo, springs, {i: pkeys[keys[i]] for i, _ in ptodo}, store,
+                           progress=progress, nthread=nthread, tty=tty)  # fmt: skip
     got = store.get_many(first)
     rows = []
     for label, k in zip(cfg.labels, keys, strict=True):
         rows.append({**got[k], "label": label})
-    return StoredSweep(rows=rows, keys=keys, reused=reused, computed=len(todo), wall_s=wall)
+    points = []
+    if springs:
+        pgot = store.get_many([pk for k in first for pk in pkeys[k]], "landscape")
+        for label, k in zip(cfg.labels, keys, strict=True):
+            points += [{"label": label, **pgot[pk]} for pk in pkeys[k]]
+    return StoredSweep(rows=rows, keys=keys, reused=reused, computed=len(todo), wall_s=wall,
+                       points=points, points_reused=len(first) * len(springs) - n_points,
+                       points_computed=n_points)  # fmt: skip
+
+
+def spring_list(cfg: SweepConfig) -> list[tuple[float, float]]:
+    """The springs (k, alpha0) of ``cfg``'s spring grid, k outer and alpha0 inner (the
+    order of ``landscape.LANDSCAPE_COLUMNS`` rows); none without a grid."""
+    if cfg.springs is None:
+        return []
+    return [(float(k), float(a)) for k in cfg.springs.k for a in cfg.springs.alpha0]
+
+
+def landscapes(
+    cfg: SweepConfig,
+    todo: list[tuple[int, list[int]]],
+    springs: list[tuple[float, float]],
+    pkeys: dict[int, list[str]],
+    store: Store,
+    *,
+    progress: Callable[[str], None] | None = None,
+    nthread: int | None = None,
+    tty: bool = False,
+) -> float:
+    """The landscape stage of a stored sweep: for each ``(i, js)`` of ``todo``, the
+    springs ``springs[j]`` (j in ``js``) on scenario ``cfg.scenarios[i]``
+    (``landscape.run_springs``, on ``nthread`` stands at once), each scenario's points
+    stored in one transaction under ``pkeys[i][j]`` as soon as they are done. Rows hold
+    ``LANDSCAPE_COLUMNS`` less ``label``. Returns the wall time, s."""
+    from adaptive_spring.landscape import run_springs
+
+    say = progress or (lambda _msg: None)
+    total = sum(len(js) for _, js in todo)
+    workers = max(1, min((os.cpu_count() or 1) if not nthread else nthread, total))
+    stands = [Stand() for _ in range(workers)]
+    bar = Progress(total, say, tty=tty)
+    per_line = len(cfg.scenarios) <= LINE_LIMIT
+    t0 = time.perf_counter()
+    say(f"landscapes {cfg.name}: {total} spring run(s) over {len(todo)} scenario(s) "
+        f"on {workers} thread(s)")  # fmt: skip
+    for n_done, (i, js) in enumerate(todo, 1):
+        points = run_springs(cfg.scenarios[i], [springs[j] for j in js], stands=stands)
+        store.put_points({pkeys[i][j]: p for j, p in zip(js, points, strict=True)})
+        if per_line:
+            ok = [p for p in points if p["status"] == "ok"]
+            best = min(ok, key=lambda p: p["E"]) if ok else None
+            low = (f"lowest E={best['E']:.4g} J at k={best['k']:.3f} alpha0={best['alpha0']:.3f}"
+                   if best else "every run failed")  # fmt: skip
+            say(f"[landscape {n_done}/{len(todo)}] {cfg.labels[i]}: {len(points)} spring(s), "
+                f"{low} {time.perf_counter() - t0:.1f} s")  # fmt: skip
+        else:
+            bar.step(len(points))
+    return time.perf_counter() - t0

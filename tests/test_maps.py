@@ -1,6 +1,7 @@
 """Design-space maps: drawn from table rows alone (numbers or table.csv strings), the same
 bytes from the same rows, facets and held axes, and the config keys that steer them
-(``plots.map``, ``springs``) with their one-line errors."""
+(``plots.map``, ``springs``) with their one-line errors, and a layout that leaves room
+for the title and the colour bar's label however small the grid."""
 
 from __future__ import annotations
 
@@ -61,6 +62,44 @@ def test_maps_are_written_and_byte_stable_from_stored_rows(tmp_path):
     assert not [p for p in (tmp_path / "a").iterdir() if p.name.startswith(".")]
     # the maps differ from each other: each shows its own column
     assert len(set(a.values())) == 3
+
+
+@pytest.mark.parametrize("shape", [(2, 1), (1, 2), (3, 3)], ids=["2x1", "1x2", "3x3"])
+def test_a_small_map_leaves_room_for_its_title_and_colour_bar(shape, tmp_path):
+    # once cut off: a 2 x 1 grid drew a figure narrower than its title
+    rows = grid_rows(m=[4.1, 8.1, 12.0][: shape[0]], T=[0.94, 1.88, 3.77][: shape[1]])
+    layout = plots.map_layout(rows, axes=("T", "m"))
+    for column in plots.MAP_COLUMNS:
+        fig = _heat_map_figure(rows, layout, column, tmp_path / f"{column}.png")
+        fig.canvas.draw()
+        box = fig.bbox
+        texts = [fig._suptitle, *(a.yaxis.label for a in fig.axes),
+                 *(a.xaxis.label for a in fig.axes)]  # fmt: skip
+        for t in texts:
+            if t is None or not t.get_text():
+                continue
+            ext = t.get_window_extent()
+            assert ext.x0 >= box.x0 - 0.5 and ext.x1 <= box.x1 + 0.5, (column, t.get_text())
+            assert ext.y0 >= box.y0 - 0.5 and ext.y1 <= box.y1 + 0.5, (column, t.get_text())
+
+
+def _heat_map_figure(rows, layout, column, path):
+    """Draw a map and return its Figure (``heat_map`` saves it; this keeps it)."""
+    from matplotlib.figure import Figure
+
+    kept = []
+    orig = Figure.savefig
+
+    def keep(self, *a, **k):
+        kept.append(self)
+        return orig(self, *a, **k)
+
+    Figure.savefig = keep
+    try:
+        plots.heat_map(rows, layout, column, str(path))
+    finally:
+        Figure.savefig = orig
+    return kept[0]
 
 
 def test_failed_scenarios_are_blank_cells():
@@ -214,7 +253,7 @@ def test_the_example_config_maps():
     assert len(cfg.scenarios) == 18 and cfg.base["A"] == 0.05
 
 
-def test_a_grid_sweep_draws_its_maps_and_refuses_a_spring_grid(tmp_path):
+def test_a_grid_sweep_draws_its_maps(tmp_path):
     from adaptive_spring.cli import main
 
     cfg = tmp_path / "g.yaml"
@@ -223,15 +262,4 @@ def test_a_grid_sweep_draws_its_maps_and_refuses_a_spring_grid(tmp_path):
     assert main(["sweep", str(cfg), "--out", str(tmp_path / "g"), "--quiet"]) == 0
     for name in ("fig_map_k.png", "fig_map_alpha0.png", "fig_map_ratio.png"):
         assert (tmp_path / "g" / name).stat().st_size > 0
-    cfg.write_text(cfg.read_text() + "springs: {k: [5.0, 7.0], alpha0: [-2.5]}\n")
-    # a fresh process, as a user runs it (one CI rehearsal saw 130 from a second
-    # in-process main(); not reproduced, see the closing note)
-    import subprocess
-    import sys
-
-    p = subprocess.run([sys.executable, "-m", "adaptive_spring", "sweep", str(cfg), "--out",
-                        str(tmp_path / "s"), "--quiet"], capture_output=True, text=True,
-                       timeout=120)  # fmt: skip
-    assert p.returncode == 2, p.stderr
-    assert p.stderr.count("\n") == 1 and p.stderr.startswith("error: "), p.stderr
-    assert not (tmp_path / "s").exists()
+    # the spring grid's landscapes: tests/test_sweep_landscape.py
