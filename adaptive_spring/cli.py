@@ -250,7 +250,16 @@ def simulate(
         )
 
 
-def _register_plugins() -> None:
+OWN_COMMANDS = ("sweep", "simulate")  # the commands defined in this module
+
+
+def _register_plugins(argv: list[str] | None = None) -> None:
+    """Register the other modules' commands, unless ``argv`` (default ``sys.argv[1:]``)
+    runs one of ``OWN_COMMANDS``: their imports (the fit report, the bench) cost a
+    quarter of a re-run of a finished sweep, which has nothing else to do."""
+    args = sys.argv[1:] if argv is None else argv
+    if next((a for a in args if not a.startswith("-")), None) in OWN_COMMANDS:
+        return
     from adaptive_spring import adapt_cli, fit_cli, replay_cli
     from adaptive_spring.bench import cli as bench_cli
 
@@ -311,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None, debug: bool) -> int:
     try:
-        _register_plugins()
+        _register_plugins(argv)
         rv = app(args=argv, prog_name="aspring", standalone_mode=False)
     except typer.Exit as e:
         return _interrupted() if e.exit_code == EXIT_INTERRUPTED else e.exit_code

@@ -14,9 +14,7 @@ varies is changed in place between runs, never by recompiling:
 from __future__ import annotations
 
 import functools
-import hashlib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import mujoco
@@ -24,20 +22,10 @@ import numpy as np
 
 from adaptive_spring.constants import JOINTS
 from adaptive_spring.errors import ConfigError
+from adaptive_spring.model_file import MODEL_FILE, model_hash, model_path  # noqa: F401
 from adaptive_spring.scenario import INTEGRATORS as INTEGRATOR_NAMES
 
-MODEL_FILE = "leg_stand.xml"
 INTEGRATORS = {n: getattr(mujoco.mjtIntegrator, f"mjINT_{n.upper()}") for n in INTEGRATOR_NAMES}
-
-
-def model_path() -> Path:
-    """Path of the built-in stand model, from the installed package or the source tree."""
-    return Path(str(resources.files("adaptive_spring.models").joinpath(MODEL_FILE)))
-
-
-def model_hash(path: Path | None = None) -> str:
-    """SHA-256 of the model file's bytes."""
-    return hashlib.sha256(Path(path or model_path()).read_bytes()).hexdigest()
 
 
 @dataclass(frozen=True)

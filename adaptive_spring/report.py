@@ -35,18 +35,21 @@ import platform
 import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from adaptive_spring import plots
 from adaptive_spring.config import SweepConfig
 from adaptive_spring.errors import AspringError, InputError, clip
-from adaptive_spring.experiment import LOG_COLUMNS, RunResult, conventions
 from adaptive_spring.io import _link_or_copy, atomic_write, csv_lines, read_text
-from adaptive_spring.model import model_hash, model_path
+from adaptive_spring.model_file import model_hash, model_path
 from adaptive_spring.plotworker import PlotWorker
-from adaptive_spring.store import Store
+from adaptive_spring.store import Store, key_context, scenario_key
 from adaptive_spring.sweep import TABLE_COLUMNS
+
+if TYPE_CHECKING:  # MuJoCo is imported only where a run is written
+    from adaptive_spring.experiment import RunResult
 
 CHECK_COLUMNS = ("ratio", "k", "alpha0")
 KEY_COLUMNS = ("m", "T", "A", "h0")
@@ -128,6 +131,8 @@ def table_tex(rows: list[dict], *, caption: str) -> str:
 
 
 def log_csv(run: RunResult) -> str:
+    from adaptive_spring.experiment import LOG_COLUMNS
+
     buf = io.StringIO()
     data = np.column_stack([run.log[c] for c in LOG_COLUMNS])
     np.savetxt(buf, data, delimiter=",", fmt="%.10g", header=",".join(LOG_COLUMNS), comments="")
@@ -164,8 +169,15 @@ def versions() -> dict:
     return out
 
 
-def metadata(cfg: SweepConfig, *, wall_s: float, store: dict) -> dict:
+def metadata(cfg: SweepConfig, *, wall_s: float, store: dict,
+             conventions: dict | None = None) -> dict:  # fmt: skip
+    """``metadata.json``; ``conventions``: ``experiment.conventions`` of the first
+    scenario if already known (it compiles the model)."""
     first = cfg.scenarios[0]
+    if conventions is None:
+        from adaptive_spring.experiment import conventions as of
+
+        conventions = of(first)
     return {
         "name": cfg.name,
         "config_file": cfg.source,
@@ -175,7 +187,7 @@ def metadata(cfg: SweepConfig, *, wall_s: float, store: dict) -> dict:
         "git_commit": git_commit(),
         "model_file": str(model_path()),
         "model_sha256": model_hash(),
-        "conventions": conventions(first),
+        "conventions": conventions,
         "scenarios": [
             {"label": label, **s.to_dict(), "warmup_s": s.warmup}
             for label, s in zip(cfg.labels, cfg.scenarios, strict=True)
@@ -288,7 +300,14 @@ def write_results(
         f"aspring sweep {cfg.name}: Joule energy (K = {cfg.scenarios[0].K}) over "
         "whole cycles of a 10 s log at 100 Hz, MuJoCo twin."
     )
-    meta = metadata(cfg, wall_s=wall_s, store=store_info)
+    def conventions() -> dict:
+        from adaptive_spring.experiment import conventions
+
+        return conventions(cfg.scenarios[0])
+
+    ckey = scenario_key(cfg.scenarios[0], {**key_context(refine=False), "doc": "conventions"})
+    meta = metadata(cfg, wall_s=wall_s, store=store_info,
+                    conventions=store.cached(ckey, conventions))  # fmt: skip
     for name, data in (
         ("table.md", table_md(rows)),
         ("table.tex", table_tex(rows, caption=caption)),

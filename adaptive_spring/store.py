@@ -16,6 +16,10 @@ the spring stages (``refine``), the model file's SHA-256, the versions of asprin
 mujoco, and ``STORE_FORMAT``. The label is not part of it (the table's label comes
 from the config), so a scenario listed twice is computed once.
 
+The table ``cache`` keeps documents derived from content keys that would otherwise
+need MuJoCo (``Store.cached``: the metadata's conventions, which read the compiled
+model).
+
 Spring-grid landscapes (a config's ``springs:``): one row per (scenario, spring) in the
 table ``landscape``, keyed by ``landscape_key``: the scenario's fields, the model,
 the versions and the spring (k, alpha0), but not ``refine`` (a landscape run does not
@@ -31,25 +35,28 @@ duplicate row). WAL with
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import sqlite3
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-import mujoco
-
 from adaptive_spring.errors import InputError
-from adaptive_spring.model import model_hash
+from adaptive_spring.model_file import model_hash
 from adaptive_spring.scenario import Scenario
 
 STORE_FORMAT = 1  # bump when a row's meaning changes
 
 
-def _aspring_version() -> str:
+@functools.cache  # a lookup scans the installed distributions (~20 ms)
+def _version(package: str) -> str:
+    # the installed distribution's version: for mujoco the same string as
+    # mujoco.__version__, without importing MuJoCo (a finished sweep read back from its
+    # store never needs it)
     try:
-        return version("aspring")
+        return version(package)
     except PackageNotFoundError:
         return "unknown"
 
@@ -60,8 +67,8 @@ def key_context(*, refine: bool) -> dict:
         "format": STORE_FORMAT,
         "refine": bool(refine),
         "model_sha256": model_hash(),
-        "aspring": _aspring_version(),
-        "mujoco": mujoco.__version__,
+        "aspring": _version("aspring"),
+        "mujoco": _version("mujoco"),
     }
 
 
@@ -110,6 +117,9 @@ class Store:
                 db.execute(
                     "CREATE TABLE IF NOT EXISTS landscape (key TEXT PRIMARY KEY, row TEXT NOT NULL)"
                 )
+                db.execute(
+                    "CREATE TABLE IF NOT EXISTS cache (key TEXT PRIMARY KEY, doc TEXT NOT NULL)"
+                )
             except (OSError, sqlite3.Error) as e:
                 raise InputError(f"{self.dir}: cannot open the sweep's store: {e}") from None
             self.db = db
@@ -152,6 +162,19 @@ class Store:
             for k, text in self.db.execute(sql, part):
                 out[k] = json.loads(text)
         return out
+
+    def cached(self, key: str, make: Callable[[], dict]) -> dict:
+        """The JSON document stored under the content key ``key`` (table ``cache``), made
+        by ``make()`` and stored the first time: e.g. the conventions of the metadata,
+        which need the compiled model, so a re-run with nothing to compute compiles
+        nothing."""
+        db = self._open()
+        got = db.execute("SELECT doc FROM cache WHERE key = ?", (key,)).fetchone()
+        if got is not None:
+            return json.loads(got[0])
+        doc = make()
+        db.execute("INSERT OR REPLACE INTO cache (key, doc) VALUES (?, ?)", (key, json.dumps(doc)))
+        return doc
 
     def count(self) -> int:
         if self.db is None:

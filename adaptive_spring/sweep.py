@@ -35,13 +35,17 @@ from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from adaptive_spring.config import SweepConfig
 from adaptive_spring.errors import AspringError, clip
-from adaptive_spring.experiment import Job, RunResult, Scenario, run_batch
 from adaptive_spring.fit import SpringFit, fit_spring
-from adaptive_spring.model import Stand
+from adaptive_spring.scenario import Scenario
 from adaptive_spring.store import Store, key_context, landscape_key, scenario_key
+
+if TYPE_CHECKING:  # imported where a run needs them: reading a finished sweep needs no MuJoCo
+    from adaptive_spring.experiment import RunResult
+    from adaptive_spring.model import Stand
 
 TABLE_COLUMNS = (
     "label", "m", "T", "A", "h0", "E0", "Ea", "k", "alpha0", "ratio", "P0", "Pa", "ratio_pred",
@@ -98,6 +102,8 @@ def spring_stage(
 ) -> ScenarioOutcome:
     """Baseline, closed-form fit and spring re-run of one scenario on one compiled model.
     Failures are recorded in the outcome, never raised (only an interruption is)."""
+    from adaptive_spring.experiment import Job, run_batch
+
     (base,) = run_batch([Job(stand, scenario)], cancel=cancel)
     o = ScenarioOutcome(label, base)
     if base.status != "ok":
@@ -122,6 +128,8 @@ def refine_stage(
     stand: Stand, o: ScenarioOutcome, *, cancel: threading.Event | None = None
 ) -> ScenarioOutcome:
     """Refit on the spring re-run and re-run the refined spring (in place)."""
+    from adaptive_spring.experiment import Job, run_batch
+
     if o.status == "ok":
         o.refit = _fit_or_fail(o, lambda: refit(o.spring))
     if o.status == "ok":
@@ -192,6 +200,9 @@ def drive(
     returned, so memory does not grow with the grid. Failed scenarios get status
     "failed" and a reason; the sweep goes on. Returns the wall time, s.
     """
+    import adaptive_spring.experiment  # noqa: F401  (MuJoCo loads here, not in a worker thread)
+    from adaptive_spring.model import Stand
+
     say = progress or (lambda _msg: None)
     nthread = max(1, (os.cpu_count() or 1) if not nthread else nthread)
     n = len(cfg.scenarios)
@@ -339,6 +350,9 @@ def calibrate(scenario: Scenario) -> float:
     periods of ``scenario``'s model (at its timestep, or at a tenth of the control
     period where that is finer: the cost of a step hardly depends on its length, and a
     1e-6 s calibration would take seconds)."""
+    from adaptive_spring.experiment import Job, run_batch
+    from adaptive_spring.model import Stand
+
     ts = scenario.timestep if scenario.steps_per_tick <= 10 else 0.1 / scenario.control_rate
     short = replace(scenario, duration=max(scenario.T, min(scenario.duration, 1.0)),
                     warmup_min=0.0, timestep=ts)  # fmt: skip
@@ -510,6 +524,7 @@ def landscapes(
     stored in one transaction under ``pkeys[i][j]`` as soon as they are done. Rows hold
     ``LANDSCAPE_COLUMNS`` less ``label``. Returns the wall time, s."""
     from adaptive_spring.landscape import run_springs
+    from adaptive_spring.model import Stand
 
     say = progress or (lambda _msg: None)
     total = sum(len(js) for _, js in todo)

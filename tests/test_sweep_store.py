@@ -123,6 +123,31 @@ def test_rerun_of_a_finished_sweep_computes_nothing(full, tmp_path):
     assert len(list((out / "logs").glob("*_baseline.csv"))) == 27  # logs from the store
 
 
+def test_a_finished_rerun_needs_no_mujoco(full, tmp_path):
+    # nothing to compute: no calibration, no model compile, not even MuJoCo's import
+    # (the re-run's cost is its start-up; benchmarks/sweep_resume.py measures it)
+    cfg, ref = full
+    out = tmp_path / "o"
+    shutil.copytree(ref, out)
+    shutil.copytree(ref.parent / "o.store", tmp_path / "o.store")
+    code = ("import sys\nsys.modules['mujoco'] = None  # any import of MuJoCo fails\n"
+            "from adaptive_spring.cli import main\nsys.exit(main(sys.argv[1:]))")  # fmt: skip
+    p = subprocess.run([sys.executable, "-c", code, "sweep", str(cfg), "--out", str(out),
+                        "--no-plots"], capture_output=True, text=True, cwd=ROOT,
+                       timeout=600)  # fmt: skip
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "27 already stored (reused), 0 to compute" in p.stderr
+    same_rows(table(out), table(ref))
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["conventions"] == json.loads((ref / "metadata.json").read_text())["conventions"]
+    # and the stored key names the same MuJoCo version as the imported module
+    import mujoco
+
+    from adaptive_spring.store import key_context
+
+    assert key_context(refine=True)["mujoco"] == mujoco.__version__
+
+
 def test_extended_grid_computes_only_the_new_points(full, tmp_path):
     cfg, ref = full
     shutil.copytree(ref.parent / "o.store", tmp_path / "o.store")
