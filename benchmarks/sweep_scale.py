@@ -1,6 +1,6 @@
 """A grid of N scenarios end to end against raw ``mujoco.rollout`` stepping of the same runs.
 
-    .venv/bin/python benchmarks/sweep_scale.py --n 200 [--duration 10 --warmup 5]
+    .venv/bin/python benchmarks/sweep_scale.py --n 200 [--duration 10 --warmup 5] [--rounds 2]
 
 1. ``aspring sweep`` of an m x T x A grid of about N scenarios (``--no-plots --logs none
    --fresh --quiet``, all cores), in a child process: wall time, CPU time (user + sys)
@@ -12,6 +12,11 @@
 
 Prints both and the ratios (sweep throughput / raw throughput, in wall and in CPU
 time: 1.0 means the sweep costs exactly what the stepping costs).
+
+``--rounds R`` (default 2) repeats the pair in the order sweep, raw, raw, sweep, ...
+(ABBA), so that a load on the machine that drifts during the benchmark weighs on
+both alike; the ratios are those of the summed times. Each round's figures are printed
+too.
 """
 
 from __future__ import annotations
@@ -114,6 +119,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=200, help="scenarios (rounded to a grid)")
     ap.add_argument("--duration", type=float, default=10.0, help="logged s per run")
     ap.add_argument("--warmup", type=float, default=5.0, help="warmup_min, s")
+    ap.add_argument("--rounds", type=int, default=2, help="sweep/raw pairs, ABBA order")
     ap.add_argument("--raw", nargs=2, metavar=("CONFIG", "TABLE"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.raw:
@@ -123,18 +129,30 @@ def main() -> None:
         cfg = Path(tmp) / "scale.yaml"
         cfg.write_text(grid_config(a.n, duration=a.duration, warmup=a.warmup))
         out = Path(tmp) / "out"
-        sw = child([sys.executable, "-m", "adaptive_spring", "sweep", str(cfg), "--out", str(out),
-                    "--no-plots", "--logs", "none", "--fresh", "--quiet"])  # fmt: skip
+        sweep_cmd = [sys.executable, "-m", "adaptive_spring", "sweep", str(cfg), "--out",
+                     str(out), "--no-plots", "--logs", "none", "--fresh", "--quiet"]  # fmt: skip
+        raw_cmd = [sys.executable, __file__, "--raw", str(cfg), str(out / "table.csv")]
+        sweeps, raws = [], []
+        for r in range(a.rounds):
+            for what in ("sweep", "raw") if r % 2 == 0 else ("raw", "sweep"):
+                if what == "sweep":
+                    sweeps.append(child(sweep_cmd))
+                else:
+                    raws.append(child(raw_cmd))
         with (out / "table.csv").open() as f:
             n = sum(1 for _ in f) - 1
-        rw = child([sys.executable, __file__, "--raw", str(cfg), str(out / "table.csv")])
     print(f"grid: {n} scenarios, duration {a.duration:g} s, warmup_min {a.warmup:g} s, "
-          f"{os.cpu_count()} cores")  # fmt: skip
-    print(f"sweep: wall {sw[0]:.2f} s, CPU {sw[1]:.2f} s, peak RSS {sw[2]:.0f} MiB")
-    print(f"raw:   wall {rw[0]:.2f} s, CPU {rw[1]:.2f} s, peak RSS {rw[2]:.0f} MiB "
-          f"({rw[3].strip().splitlines()[-1]})")  # fmt: skip
-    print(f"throughput sweep/raw: wall {rw[0] / sw[0]:.3f}, CPU {rw[1] / sw[1]:.3f}")
-
+          f"{os.cpu_count()} cores, {a.rounds} round(s)")  # fmt: skip
+    for r, (sw, rw) in enumerate(zip(sweeps, raws, strict=True), 1):
+        print(f"round {r}: sweep wall {sw[0]:.2f} s, CPU {sw[1]:.2f} s, peak RSS {sw[2]:.0f} MiB;"
+              f" raw wall {rw[0]:.2f} s, CPU {rw[1]:.2f} s, peak RSS {rw[2]:.0f} MiB; "
+              f"ratio wall {rw[0] / sw[0]:.3f}, CPU {rw[1] / sw[1]:.3f}")  # fmt: skip
+    sw_wall, sw_cpu = sum(x[0] for x in sweeps), sum(x[1] for x in sweeps)
+    rw_wall, rw_cpu = sum(x[0] for x in raws), sum(x[1] for x in raws)
+    print(f"sweep: wall {sw_wall:.2f} s, CPU {sw_cpu:.2f} s (all rounds)")
+    print(f"raw:   wall {rw_wall:.2f} s, CPU {rw_cpu:.2f} s (all rounds; "
+          f"{raws[-1][3].strip().splitlines()[-1]})")  # fmt: skip
+    print(f"throughput sweep/raw: wall {rw_wall / sw_wall:.3f}, CPU {rw_cpu / sw_cpu:.3f}")
 
 if __name__ == "__main__":
     main()
