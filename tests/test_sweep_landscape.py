@@ -181,3 +181,36 @@ def test_plots_only_refusals_are_one_line_errors(tmp_path, grid, args, needle):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {needle}"), lines
     assert not out.exists() and not (tmp_path / "o.store").exists()
+
+
+def test_an_interrupted_landscape_keeps_the_finished_scenarios_points(tmp_path):
+    import signal
+
+    cfg = tmp_path / "i.yaml"
+    cfg.write_text("name: i\nbase: {duration: 2.0, warmup_min: 1.0}\ngrid: {m: [4.1, 6.1, 8.1]}\n"
+                   + SPRINGS)  # fmt: skip
+    out = tmp_path / "o"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "adaptive_spring", "sweep", str(cfg), "--out", str(out),
+         "--no-plots"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+    )  # fmt: skip
+    seen = []
+    try:
+        for line in proc.stderr:  # the first scenario's landscape is stored, then SIGINT
+            seen.append(line)
+            if line.startswith("[landscape 1/3]"):
+                proc.send_signal(signal.SIGINT)
+                break
+        err = "".join(seen) + proc.communicate(timeout=300)[1]
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == 130 and err.strip().splitlines()[-1] == "interrupted", err[-2000:]
+    assert not out.exists()  # the published files are all-or-nothing
+    p = cli(str(cfg), "--out", str(out), "--no-plots")
+    assert p.returncode == 0, p.stderr[-2000:]
+    info = store_info(out)
+    assert info["computed"] == 0 and info["reused"] == 3, info
+    assert info["landscape_reused"] >= 25 and info["landscape_reused"] % 25 == 0, info
+    assert info["landscape_reused"] + info["landscape_computed"] == 75, info
+    assert len(read_csv(out / "landscape.csv")) == 75
