@@ -35,7 +35,7 @@ from adaptive_spring import estimator as est_lib
 from adaptive_spring.adapt import MAP_KEYS, POLICIES, AdaptResult, EscConfig, _policy_config
 from adaptive_spring.experiment import conventions
 from adaptive_spring.io import atomic_write, atomic_write_with
-from adaptive_spring.model import model_hash, model_path
+from adaptive_spring.model_file import model_hash, model_path
 from adaptive_spring.report import _csv_cell, _fmt, git_commit, versions
 from adaptive_spring.stand_params import stand_record
 

@@ -88,6 +88,11 @@ def sweep(
         int | None,
         typer.Option(help="--executor ray: workers \\[the cores, or the cluster's CPUs]"),
     ] = None,
+    plots_only: Annotated[
+        bool,
+        typer.Option("--plots-only",
+                     help="simulate nothing: write the results and figures from the store"),
+    ] = False,
     *,
     scenario: dict,  # scenario fields given on the command line: they override the config
 ) -> None:
@@ -96,12 +101,17 @@ def sweep(
     Scenario options (--m, --T, --timestep, ...) override that field in every scenario;
     --stand replaces the config's stand: file. Each finished scenario is stored in
     <out>.store/ at once: a re-run computes only the scenarios not stored yet (--fresh: all
-    of them)."""
+    of them). --plots-only draws from the store and refuses if a scenario is missing
+    there."""
+    if plots_only and not plots:
+        raise AspringError("--plots-only draws the figures: it cannot be used with --no-plots")
+    if plots_only and fresh:
+        raise AspringError("--plots-only simulates nothing: it cannot be used with --fresh")
     # Fork the plot worker first, so matplotlib loads beside MuJoCo and the simulations.
     plotter = PlotWorker.start(preload="adaptive_spring.plots:warm_up") if plots else None
     try:
         _sweep(config, out, check, rtol, threads, quiet, plotter, scenario,
-               fresh=fresh, logs=logs, yes=yes, stand=stand,
+               fresh=fresh, logs=logs, yes=yes, stand=stand, plots_only=plots_only,
                executor=_executor(executor, address=address, workers=workers, threads=threads),
                )  # fmt: skip
     finally:
@@ -148,6 +158,7 @@ def _sweep(
     yes: bool,
     stand: Path | None = None,
     executor: RayExecutor | None = None,
+    plots_only: bool = False,
 ) -> None:
     from contextlib import nullcontext
 
@@ -174,11 +185,6 @@ def _sweep(
         log_policy(logs, 0)  # a bad --logs is refused before the config is read
     t0 = time.perf_counter()
     cfg = load_config(config, overrides=overrides)
-    if cfg.springs is not None:  # refused rather than silently ignored
-        raise AspringError(
-            f"{config}: springs: the spring-grid landscape is not run by `aspring sweep` yet; "
-            "use adaptive_spring.landscape.run_landscape (see ARCHITECTURE.md)"
-        )
     stand_file = stand if stand is not None else cfg.stand  # the option wins
     params = load_stand(stand_file) if stand_file is not None else None
     n = len(cfg.scenarios)
@@ -196,14 +202,18 @@ def _sweep(
                 progress=None if quiet else _err,
                 nthread=threads if executor is None else executor.workers,
                 tty=not quiet and sys.stderr.isatty(), stand=params, executor=executor,
+                compute=not plots_only,
             )  # fmt: skip
             if not quiet and done.reused:
                 _err(f"reused {done.reused} stored scenario(s), computed {done.computed}")
             info = {"folder": str(store.dir), "reused": done.reused, "computed": done.computed}
+            if cfg.springs is not None:
+                info.update(landscape_reused=done.points_reused,
+                            landscape_computed=done.points_computed)  # fmt: skip
             written = write_results(
                 cfg, done.rows, done.keys, store, stage.path, logs=policy, figures=figures,
                 wall_s=time.perf_counter() - t0, store_info=info, plotter=plotter,
-                stand=params, stand_file=stand_file,
+                stand=params, stand_file=stand_file, points=done.points,
             )  # fmt: skip
         except BaseException:
             if plotter is not None:  # stop drawing before the staging folder goes
@@ -299,7 +309,16 @@ def simulate(
         )
 
 
-def _register_plugins() -> None:
+OWN_COMMANDS = ("sweep", "simulate")  # the commands defined in this module
+
+
+def _register_plugins(argv: list[str] | None = None) -> None:
+    """Register the other modules' commands, unless ``argv`` (default ``sys.argv[1:]``)
+    runs one of ``OWN_COMMANDS``: their imports (the fit report, the bench) cost a
+    quarter of a re-run of a finished sweep, which has nothing else to do."""
+    args = sys.argv[1:] if argv is None else argv
+    if next((a for a in args if not a.startswith("-")), None) in OWN_COMMANDS:
+        return
     from adaptive_spring import adapt_cli, calibrate_cli, fit_cli, replay_cli
     from adaptive_spring.bench import cli as bench_cli
 
@@ -361,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None, debug: bool) -> int:
     try:
-        _register_plugins()
+        _register_plugins(argv)
         rv = app(args=argv, prog_name="aspring", standalone_mode=False)
     except typer.Exit as e:
         return _interrupted() if e.exit_code == EXIT_INTERRUPTED else e.exit_code

@@ -19,24 +19,19 @@ from __future__ import annotations
 
 import copy
 import functools
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from adaptive_spring.constants import JOINTS, model_path
+from adaptive_spring.constants import JOINTS
 from adaptive_spring.errors import ConfigError
+from adaptive_spring.model_file import MODEL_FILE, model_hash, model_path  # noqa: F401
 from adaptive_spring.scenario import INTEGRATORS as INTEGRATOR_NAMES
 from adaptive_spring.stand_params import StandParams, apply_stand, read_stand
 
 INTEGRATORS = {n: getattr(mujoco.mjtIntegrator, f"mjINT_{n.upper()}") for n in INTEGRATOR_NAMES}
-
-
-def model_hash(path: Path | None = None) -> str:
-    """SHA-256 of the model file's bytes."""
-    return hashlib.sha256(Path(path or model_path()).read_bytes()).hexdigest()
 
 
 @dataclass(frozen=True)

@@ -11,10 +11,16 @@ of an existing folder belong to the results, the others are carried over).
 - ``fig_torque_angle.png`` (the paper's Fig. 2: knee torque against knee angle with
   and without the spring), ``fig_torque_cycle.png`` (torque over one cycle),
   ``fig_energy.png`` (energy bars).
+- ``fig_map_{k,alpha0,ratio}.png``: heat maps of a grid (``plots``).
+- ``landscape.csv`` (a config with ``springs:``): one row per scenario and spring,
+  columns ``landscape.LANDSCAPE_COLUMNS`` (label, k, alpha0, E, P, status, reason), k
+  outer and alpha0 inner; ``fig_landscape_<label>.png`` draws each scenario's rows with
+  its closed-form and refined springs marked (sweeps of up to 100 scenarios).
 - ``results.parquet``: the rows of ``table.csv``, typed (label/status/reason strings,
   n_cycles and window indices int64, the rest float64).
 - ``metadata.json``: config and its hash, package versions, git commit, model hash,
-  conventions, timing, and ``store`` (its folder, scenarios reused and computed).
+  conventions, timing, and ``store`` (its folder, scenarios reused and computed, and
+  with a spring grid ``landscape_reused`` and ``landscape_computed`` runs).
 
 Every file is written from the sweep's store (``store``), not from runs held in
 memory: the logs are the spooled ones, linked in.
@@ -29,24 +35,28 @@ import platform
 import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from adaptive_spring import plots
 from adaptive_spring.config import SweepConfig
 from adaptive_spring.errors import AspringError, InputError, clip
-from adaptive_spring.experiment import LOG_COLUMNS, RunResult, conventions
 from adaptive_spring.io import _link_or_copy, atomic_write, csv_lines, read_text
-from adaptive_spring.model import model_hash, model_path
+from adaptive_spring.model_file import model_hash, model_path
 from adaptive_spring.plotworker import PlotWorker
-from adaptive_spring.stand_params import StandParams, stand_record
-from adaptive_spring.store import Store
+from adaptive_spring.stand_params import StandParams, default_stand, stand_record
+from adaptive_spring.store import Store, key_context, scenario_key
 from adaptive_spring.sweep import TABLE_COLUMNS
+
+if TYPE_CHECKING:  # MuJoCo is imported only where a run is written
+    from adaptive_spring.experiment import RunResult
 
 CHECK_COLUMNS = ("ratio", "k", "alpha0")
 KEY_COLUMNS = ("m", "T", "A", "h0")
 RESULT_FILES = (
     "table.csv", "table.md", "table.tex", "metadata.json", "results.parquet", "logs",
+    "landscape.csv",
 )  # fmt: skip
 
 
@@ -122,6 +132,8 @@ def table_tex(rows: list[dict], *, caption: str) -> str:
 
 
 def log_csv(run: RunResult) -> str:
+    from adaptive_spring.experiment import LOG_COLUMNS
+
     buf = io.StringIO()
     data = np.column_stack([run.log[c] for c in LOG_COLUMNS])
     np.savetxt(buf, data, delimiter=",", fmt="%.10g", header=",".join(LOG_COLUMNS), comments="")
@@ -160,9 +172,17 @@ def versions() -> dict:
 
 def metadata(
     cfg: SweepConfig, *, wall_s: float, store: dict, stand: StandParams | None = None,
-    stand_file: Path | None = None,
+    stand_file: Path | None = None, conventions: dict | None = None,
+    builtin: StandParams | None = None,
 ) -> dict:  # fmt: skip
+    """``metadata.json``; ``conventions``: ``experiment.conventions`` of the first
+    scenario on ``stand``, and ``builtin``: the built-in stand, if already known (both
+    compile the model otherwise)."""
     first = cfg.scenarios[0]
+    if conventions is None:
+        from adaptive_spring.experiment import conventions as of
+
+        conventions = of(first, stand=stand)
     return {
         "name": cfg.name,
         "config_file": cfg.source,
@@ -172,8 +192,8 @@ def metadata(
         "git_commit": git_commit(),
         "model_file": str(model_path()),
         "model_sha256": model_hash(),
-        "stand": stand_record(stand, path=stand_file),
-        "conventions": conventions(first, stand=stand),
+        "stand": stand_record(stand, path=stand_file, builtin=builtin),
+        "conventions": conventions,
         "scenarios": [
             {"label": label, **s.to_dict(), "warmup_s": s.warmup}
             for label, s in zip(cfg.labels, cfg.scenarios, strict=True)
@@ -242,14 +262,16 @@ def write_results(
     cfg: SweepConfig, rows: list[dict], keys: list[str], store: Store, out_dir: Path, *,
     logs: str, figures: bool, wall_s: float, store_info: dict,
     plotter: PlotWorker | None = None, stand: StandParams | None = None,
-    stand_file: Path | None = None,
+    stand_file: Path | None = None, points: list[dict] | None = None,
 ) -> list[Path]:  # fmt: skip
     """Write every result file into ``out_dir`` (a ``ResultDir`` staging folder, in the
     CLI) from the stored rows (``rows[i]`` is scenario ``i``, key ``keys[i]``); returns
     their paths. ``logs`` ("all", "failed", "none") picks the scenarios whose spooled
     logs are linked into ``logs/``. ``figures`` and ``plotter`` (a started
     ``PlotWorker``): draw the PNGs from the spooled logs while this process writes the
-    rest. ``stand``, ``stand_file``: the stand description and its file (metadata)."""
+    rest. ``stand``, ``stand_file``: the stand description and its file (metadata).
+    ``points``: the landscape rows of a spring grid (``landscape.csv`` and, with
+    ``figures``, ``fig_landscape_<label>.png``)."""
     out_dir = Path(out_dir)
     written = []
     if logs != "none":
@@ -275,11 +297,30 @@ def write_results(
             pngs.append(out_dir / name)
     if plotter is not None:  # maps come from the rows alone, whatever the sweep's size
         pngs += plots.submit_maps(plotter, cfg, rows, out_dir)
+    if plotter is not None and figures and points:
+        pngs += plots.submit_landscapes(plotter, points, rows=rows, out_dir=out_dir)
+    if points:
+        from adaptive_spring.landscape import landscape_csv
+
+        atomic_write(out_dir / "landscape.csv", landscape_csv(points))
+        written.append(out_dir / "landscape.csv")
     caption = (
         f"aspring sweep {cfg.name}: Joule energy (K = {cfg.scenarios[0].K}) over "
         "whole cycles of a 10 s log at 100 Hz, MuJoCo twin."
     )
-    meta = metadata(cfg, wall_s=wall_s, store=store_info, stand=stand, stand_file=stand_file)
+    def conventions() -> dict:
+        from adaptive_spring.experiment import conventions
+
+        return conventions(cfg.scenarios[0], stand=stand)
+
+    def doc_key(doc: str) -> str:  # documents that need the compiled model are cached
+        return scenario_key(cfg.scenarios[0], {**key_context(refine=False, stand=stand),
+                                               "doc": doc})  # fmt: skip
+
+    builtin = store.cached(doc_key("builtin_stand"), lambda: default_stand().to_dict())
+    meta = metadata(cfg, wall_s=wall_s, store=store_info, stand=stand, stand_file=stand_file,
+                    conventions=store.cached(doc_key("conventions"), conventions),
+                    builtin=StandParams.from_dict(builtin))  # fmt: skip
     for name, data in (
         ("table.md", table_md(rows)),
         ("table.tex", table_tex(rows, caption=caption)),

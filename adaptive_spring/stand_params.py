@@ -70,17 +70,21 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
 
-from adaptive_spring.constants import JOINTS, LINK_LENGTH, model_path
+from adaptive_spring.constants import JOINTS, LINK_LENGTH
 from adaptive_spring.errors import ConfigError, clip
+from adaptive_spring.model_file import model_path
+
+if TYPE_CHECKING:  # MuJoCo loads where a model is read or changed: a stored sweep needs none
+    import mujoco
 
 SAMPLE_INSTANTS = ("after", "before")
 
 Value = float | str | None
-Reader = Callable[[mujoco.MjModel], Value]
+Reader = Callable[["mujoco.MjModel"], Value]
 
 
 def _body(name: str, what: str) -> Reader:
@@ -256,7 +260,8 @@ class StandParams:
 
     @classmethod
     def from_dict(cls, values: dict, *, source: str = "stand") -> StandParams:
-        """The built-in stand with ``values`` replacing some parameters (checked)."""
+        """The built-in stand with ``values`` replacing some parameters (checked); every
+        parameter given: exactly those (no model is read)."""
         unknown = [k for k in values if k not in BY_NAME]
         if unknown:
             raise ConfigError(
@@ -264,6 +269,8 @@ class StandParams:
                 f"(known: {', '.join(BY_NAME)})"
             )
         checked = {k: BY_NAME[k].check(v, source=source) for k, v in values.items()}
+        if len(checked) == len(BY_NAME):
+            return cls(**checked)
         return replace(default_stand(), **checked)
 
     @property
@@ -292,6 +299,8 @@ def read_stand(model: mujoco.MjModel) -> StandParams:
 
 @functools.cache
 def _builtin() -> StandParams:
+    import mujoco
+
     return read_stand(mujoco.MjModel.from_xml_path(str(model_path())))
 
 
@@ -334,15 +343,21 @@ def file_hash(path: Path | str) -> str:
     return hashlib.sha256(read_bytes(path, what="stand file")).hexdigest()
 
 
-def stand_record(params: StandParams | None, *, path: Path | str | None = None) -> dict:
+def stand_record(
+    params: StandParams | None, *, path: Path | str | None = None,
+    builtin: StandParams | None = None,
+) -> dict:  # fmt: skip
     """The ``stand`` object of a metadata.json: the file and its hash, the parameters'
-    hash, the effective parameters and their units. None: the built-in stand."""
-    eff = params if params is not None else default_stand()
+    hash, the effective parameters and their units. None: the built-in stand.
+    ``builtin``: the built-in stand if already known (``default_stand()`` compiles the
+    model; a sweep read back from its store passes its cached copy)."""
+    builtin = builtin if builtin is not None else default_stand()
+    eff = params if params is not None else builtin
     return {
         "file": None if path is None else str(path),
         "file_sha256": None if path is None else file_hash(path),
         "hash": stand_hash(eff),
-        "builtin": eff == default_stand(),
+        "builtin": eff == builtin,
         "params": eff.to_dict(),
         "units": units(),
     }
@@ -422,4 +437,6 @@ def apply_stand(
     m.actuator_gainprm[act, 0] = params.kp
     m.actuator_biasprm[act, 1] = -params.kp
     m.actuator_biasprm[act, 2] = -params.kv
+    import mujoco
+
     mujoco.mj_setConst(m, mujoco.MjData(m))

@@ -17,34 +17,48 @@ where one other than the built-in stand is given (``stand_params.stand_hash``), 
 versions of aspring and mujoco, and ``STORE_FORMAT``. The label is not part of it
 (the table's label comes from the config), so a scenario listed twice is computed once.
 
+The table ``cache`` keeps documents derived from content keys that would otherwise
+need MuJoCo (``Store.cached``: the metadata's conventions, which read the compiled
+model).
+
+Spring-grid landscapes (a config's ``springs:``): one row per (scenario, spring) in the
+table ``landscape``, keyed by ``landscape_key``: the scenario's fields, the model,
+the versions and the spring (k, alpha0), but not ``refine`` (a landscape run does not
+depend on it). A resumed sweep reuses the stored points, and a changed spring grid
+computes only the springs not stored yet.
+
 Writes: only the sweep's driver thread writes, one transaction per finished scenario
-(``INSERT OR REPLACE`` on the primary key: never a duplicate row). WAL with
+or per scenario's landscape (``INSERT OR REPLACE`` on the primary key: never a
+duplicate row). WAL with
 ``synchronous=NORMAL`` keeps every committed row across a ``kill -9`` of the process
 (a power loss may lose the last transactions, never corrupt the file).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import sqlite3
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-import mujoco
-
 from adaptive_spring.errors import InputError
-from adaptive_spring.model import model_hash
+from adaptive_spring.model_file import model_hash
 from adaptive_spring.scenario import Scenario
 from adaptive_spring.stand_params import StandParams, default_stand, stand_hash
 
 STORE_FORMAT = 1  # bump when a row's meaning changes
 
 
-def _aspring_version() -> str:
+@functools.cache  # a lookup scans the installed distributions (~20 ms)
+def _version(package: str) -> str:
+    # the installed distribution's version: for mujoco the same string as
+    # mujoco.__version__, without importing MuJoCo (a finished sweep read back from its
+    # store never needs it)
     try:
-        return version("aspring")
+        return version(package)
     except PackageNotFoundError:
         return "unknown"
 
@@ -57,8 +71,8 @@ def key_context(*, refine: bool, stand: StandParams | None = None) -> dict:
         "format": STORE_FORMAT,
         "refine": bool(refine),
         "model_sha256": model_hash(),
-        "aspring": _aspring_version(),
-        "mujoco": mujoco.__version__,
+        "aspring": _version("aspring"),
+        "mujoco": _version("mujoco"),
     }
     if stand is not None and stand != default_stand():
         ctx["stand_sha256"] = stand_hash(stand)
@@ -69,6 +83,13 @@ def scenario_key(scenario: Scenario, context: dict) -> str:
     """The content key (64 hex digits) of one scenario under ``context``."""
     doc = {"scenario": scenario.to_dict(), **context}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+def landscape_key(scenario: Scenario, context: dict, *, k: float, alpha0: float) -> str:
+    """The content key of one landscape run: ``scenario`` with the spring (k, alpha0),
+    under ``context`` less its ``refine`` (64 hex digits)."""
+    ctx = {**context, "refine": None, "spring": [float(k), float(alpha0)]}
+    return scenario_key(scenario, ctx)
 
 
 def store_dir(out_dir: Path) -> Path:
@@ -100,15 +121,22 @@ class Store:
                 db.execute(
                     "CREATE TABLE IF NOT EXISTS rows (key TEXT PRIMARY KEY, row TEXT NOT NULL)"
                 )
+                db.execute(
+                    "CREATE TABLE IF NOT EXISTS landscape (key TEXT PRIMARY KEY, row TEXT NOT NULL)"
+                )
+                db.execute(
+                    "CREATE TABLE IF NOT EXISTS cache (key TEXT PRIMARY KEY, doc TEXT NOT NULL)"
+                )
             except (OSError, sqlite3.Error) as e:
                 raise InputError(f"{self.dir}: cannot open the sweep's store: {e}") from None
             self.db = db
         return self.db
 
-    def keys(self) -> set[str]:
+    def keys(self, table: str = "rows") -> set[str]:
+        """The stored keys of ``table`` ("rows" or "landscape")."""
         if self.db is None:
             return set()
-        return {k for (k,) in self.db.execute("SELECT key FROM rows")}
+        return {k for (k,) in self.db.execute(f"SELECT key FROM {_table(table)}")}
 
     def put(self, key: str, row: dict) -> None:
         """Store one finished scenario's row (one transaction; replaces the key's row)."""
@@ -116,7 +144,20 @@ class Store:
             "INSERT OR REPLACE INTO rows (key, row) VALUES (?, ?)", (key, json.dumps(row))
         )
 
-    def get_many(self, keys: Iterable[str]) -> dict[str, dict]:
+    def put_points(self, points: dict[str, dict]) -> None:
+        """Store landscape rows (key -> row) in one transaction."""
+        db = self._open()
+        db.execute("BEGIN")  # the connection autocommits otherwise
+        try:
+            db.executemany("INSERT OR REPLACE INTO landscape (key, row) VALUES (?, ?)",
+                           [(k, json.dumps(r)) for k, r in points.items()])  # fmt: skip
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+        db.execute("COMMIT")
+
+    def get_many(self, keys: Iterable[str], table: str = "rows") -> dict[str, dict]:
+        """key -> stored row of ``table`` ("rows" or "landscape") for the stored keys."""
         out: dict[str, dict] = {}
         if self.db is None:
             return out
@@ -124,10 +165,23 @@ class Store:
         for i in range(0, len(keys), 500):
             part = keys[i : i + 500]
             marks = ",".join("?" * len(part))
-            sql = f"SELECT key, row FROM rows WHERE key IN ({marks})"
+            sql = f"SELECT key, row FROM {_table(table)} WHERE key IN ({marks})"
             for k, text in self.db.execute(sql, part):
                 out[k] = json.loads(text)
         return out
+
+    def cached(self, key: str, make: Callable[[], dict]) -> dict:
+        """The JSON document stored under the content key ``key`` (table ``cache``), made
+        by ``make()`` and stored the first time: e.g. the conventions of the metadata,
+        which need the compiled model, so a re-run with nothing to compute compiles
+        nothing."""
+        db = self._open()
+        got = db.execute("SELECT doc FROM cache WHERE key = ?", (key,)).fetchone()
+        if got is not None:
+            return json.loads(got[0])
+        doc = make()
+        db.execute("INSERT OR REPLACE INTO cache (key, doc) VALUES (?, ?)", (key, json.dumps(doc)))
+        return doc
 
     def count(self) -> int:
         if self.db is None:
@@ -141,3 +195,9 @@ class Store:
         if self.db is not None:
             self.db.close()
             self.db = None
+
+
+def _table(name: str) -> str:
+    if name not in ("rows", "landscape"):
+        raise ValueError(f"no store table {name!r}")
+    return name
