@@ -6,4 +6,4 @@ foot_friction: 0.13400351586468748  # 1, identified, std 0.604
 foot_radius: 0.002  # m
 kp: 493.15812601939973  # N*m/rad, identified, std 93.8
 torque_offset: 1.4766046824946963  # N*m, identified, std 2.58
-sample: before  # 
+sample: before
