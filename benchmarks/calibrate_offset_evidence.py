@@ -15,7 +15,9 @@ no-spring logs and their scenarios (twin runs with each log's scenario, whole cy
    (actuator gain and bias set on the compiled model, the feed-forward left at kp). Per
    stand also k* on each log's scenario, N*m/rad. A constant sensor offset adds the same
    amount to every log; a physical replacement would have to reproduce the logs' change
-   of mean torque from task to task.
+   of mean torque from task to task. For each log also the standard error of its
+   mean torque (``mean_torque_sem``: its window cut into its whole cycles, the spread
+   of their means over sqrt(count)).
 2. ``creep``: a stand held still (A = 0, m = 4.1 kg, h0 = 0.2 m) on the calibrated
    stand without offset, its foot put 5 mm in front of the IK pose at the reset: the
    foot's horizontal contact force H (N, contact frame) and the knee torque (N*m) at the
@@ -52,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     from adaptive_spring import calibrate as cal
     from adaptive_spring import experiment as ex
     from adaptive_spring.fit import fit_spring
+    from adaptive_spring.logs import read_log
     from adaptive_spring.model import Stand
     from adaptive_spring.scenario import Scenario
     from adaptive_spring.stand_params import load_stand
@@ -101,9 +104,16 @@ def main(argv: list[str] | None = None) -> int:
     out: dict = {"stand": str(path), "logs": {}, "stands": {}}
     for t in targets:
         sc = t.case.scenario
-        out["logs"][t.case.name] = {"m": sc.m, "T": sc.T, "A": sc.A, "h0": sc.h0,
-                                    "mean_torque": t.mean_torque, "k": t.fit["k"],
-            "mean_h": None if t.position is None else float(t.position.mean.mean())}  # fmt: skip
+        s, e = t.fit["window"]
+        tau = read_log(t.case.path, **t.case.read).tau[s:e]
+        edges = np.linspace(0, tau.size, round(t.n_cycles) + 1).round().astype(int)
+        cycles = [float(tau[a:b].mean()) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+        out["logs"][t.case.name] = {
+            "m": sc.m, "T": sc.T, "A": sc.A, "h0": sc.h0, "k": t.fit["k"],
+            "mean_torque": t.mean_torque,
+            "mean_torque_sem": float(np.std(cycles, ddof=1) / np.sqrt(len(cycles))),
+            "mean_h": None if t.position is None else float(t.position.mean.mean()),
+        }  # fmt: skip
     for name, (params, hook) in stands.items():
         st = Stand(params=params)
         if hook is not None:
