@@ -32,6 +32,9 @@ no-spring logs and their scenarios (twin runs with each log's scenario, whole cy
    shin's axis (``geom_pos`` in the shin's frame; MuJoCo ignores a run-time
    ``geom_pos`` unless ``geom_sameframe`` is cleared), with each run's mean base height
    ``mean_h`` (m; every stand has it) against the log's.
+5. ``phase``: the log's mean torque cycle minus the twin's (calibrated, built-in thigh,
+   no offset), N*m, averaged over each tenth of the cycle (phase 0: the base height
+   rising through h0), with the twin's mean knee angle there, rad.
 
 Prints one JSON object. Each stand takes four twin runs; about a minute on 2 cores.
 """
@@ -184,6 +187,17 @@ def main(argv: list[str] | None = None) -> int:
             "mean_torque": float(rows[:w, col["tau_motor"]].mean()),
             "foot_x_end_mm": 1e3 * float(st.data.xpos[st.model.body("foot").id][0]),
         }  # fmt: skip
+    # where in the cycle the log's torque differs from the twin's (built-in thigh)
+    phase = {}
+    st = Stand(params=light)
+    for t, r in zip(targets, ex.run_batch([ex.Job(st, t.case.scenario) for t in targets]),
+                    strict=True):  # fmt: skip
+        tw = cal.summarise(ex.require_ok(r), t)
+        diff, angle = t.torque.mean - tw.torque.mean, tw.angle.mean
+        parts = np.array_split(np.arange(diff.size), 10)
+        phase[t.case.name] = {"log_minus_twin": [float(diff[i].mean()) for i in parts],
+                              "twin_angle": [float(angle[i].mean()) for i in parts]}  # fmt: skip
+    out["phase"] = phase
     out["creep"] = creep
     out["landing"] = landing
     print(json.dumps(out, indent=1))
