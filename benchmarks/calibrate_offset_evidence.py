@@ -11,7 +11,9 @@ no-spring logs and their scenarios (twin runs with each log's scenario, whole cy
    calibrated stand with the built-in thigh (0.45 kg); that one with slider Coulomb
    friction (5 N), knee Coulomb friction (1 N*m), slider damping (20 N*s/m); with
    MuJoCo's noslip solver (hard friction, no creep, 20 iterations) at mu = 0.05, where
-   the foot slips; and with the hip pitch joint's own gain at 150 and 1500 N*m/rad
+   the foot slips; with the foot contact stiffer or softer than built in (``solref``
+   time constant 0.002 s, the stiffest at the 1 ms step, and 0.02 s; built in
+   0.004 s); and with the hip pitch joint's own gain at 150 and 1500 N*m/rad
    (actuator gain and bias set on the compiled model, the feed-forward left at kp). Per
    stand also k* on each log's scenario, N*m/rad. A constant sensor offset adds the same
    amount to every log; a physical replacement would have to reproduce the logs' change
@@ -78,6 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     def noslip(m: mujoco.MjModel) -> None:
         m.opt.noslip_iterations = 20
 
+    def contact_time(tc: float):
+        def hook(m: mujoco.MjModel) -> None:
+            for g in ("foot", "ground"):
+                m.geom_solref[m.geom(g).id] = [tc, 1.0]
+
+        return hook
+
     def contact_offset(e: float):
         def hook(m: mujoco.MjModel) -> None:
             g = m.geom("foot").id
@@ -93,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
         "... + knee_frictionloss 1 N*m": (replace(light, knee_frictionloss=1.0), None),
         "... + slider_damping 20 N*s/m": (replace(light, slider_damping=20.0), None),
         "... + noslip, mu 0.05": (replace(light, foot_friction=0.05), noslip),
+        "... + contact solref timeconst 0.002 s": (light, contact_time(0.002)),
+        "... + contact solref timeconst 0.02 s": (light, contact_time(0.02)),
         "calibrated, no offset, hip pitch kp 150": (calibrated, hip_gain(150.0)),
         "calibrated, no offset, hip pitch kp 1500": (calibrated, hip_gain(1500.0)),
         "calibrated, no offset, foot contact +20 mm off the shin axis": (
