@@ -629,7 +629,12 @@ def require_ok(result: RunResult) -> RunResult:
     return result
 
 
-def not_run(scenario: Scenario, reason: str) -> RunResult:
-    """A run of ``scenario`` that never produced a log (e.g. its Ray worker died): no log,
-    NaN energies, the scenario's whole-cycle window, status "failed" with ``reason``."""
-    return _result(scenario, 0.0, 0.0, {}, reason)
+def not_run(scenario: Scenario, reason: str, *, stand: StandParams | None = None) -> RunResult:
+    """A run of ``scenario`` (on ``stand``, None: the built-in one) that never produced a
+    log (e.g. its Ray worker died): no log, NaN energies, the scenario's whole-cycle
+    window, status "failed" with ``reason``."""
+    window = (0, round(scenario.n_cycles * scenario.T * scenario.control_rate))
+    result = RunResult(scenario, 0.0, 0.0, {}, window, scenario.n_cycles, float("nan"),
+                       float("nan"), stand=stand)  # fmt: skip
+    result.status, result.reason = "failed", reason
+    return result
