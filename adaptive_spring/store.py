@@ -98,6 +98,22 @@ def store_dir(out_dir: Path) -> Path:
     return out_dir.parent / f"{out_dir.name}.store"
 
 
+def count_rows(out_dir: Path) -> int:
+    """Scenario rows in the store of ``out_dir``, read-only (0 while it does not exist
+    yet): for watching a sweep that another process is running."""
+    db = store_dir(out_dir) / "rows.sqlite"
+    if not db.exists():
+        return 0
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        try:
+            return con.execute("SELECT COUNT(*) FROM rows").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.Error:  # not created yet
+        return 0
+
+
 class Store:
     """The rows of one results folder's store (see the module docstring)."""
 

@@ -125,13 +125,26 @@ def spring_stages(
                 K=base.scenario.K,
             ),
         )  # fmt: skip
+    return _rerun(stands, outs, "spring", cancel=cancel)
+
+
+def _rerun(
+    stands: list[Stand], outs: list[ScenarioOutcome], kind: str, *,
+    cancel: threading.Event | None,
+) -> list[ScenarioOutcome]:  # fmt: skip
+    """Re-run every still-ok outcome with its spring (``kind`` "spring": the closed-form
+    fit; "refined": the refit) in one ``run_batch`` call, record the run (and a failure)
+    in place, and make each outcome's row."""
+    from adaptive_spring.experiment import Job, run_batch
+
     ok = [(st, o) for st, o in zip(stands, outs, strict=True) if o.status == "ok"]
-    springs = run_batch([Job(st, o.baseline.scenario, k=o.fit.k, ref=o.fit.alpha0)
-                         for st, o in ok], cancel=cancel)  # fmt: skip
-    for (_, o), run in zip(ok, springs, strict=True):
-        o.spring = run
+    fits = [o.fit if kind == "spring" else o.refit for _, o in ok]
+    runs = run_batch([Job(st, o.baseline.scenario, k=f.k, ref=f.alpha0)
+                      for (st, o), f in zip(ok, fits, strict=True)], cancel=cancel)  # fmt: skip
+    for (_, o), run in zip(ok, runs, strict=True):
+        setattr(o, kind, run)
         if run.status != "ok":
-            _fail(o, f"spring run: {run.reason}")
+            _fail(o, f"{kind} run: {run.reason}")
     for o in outs:
         o.row = table_row(o)
     return outs
@@ -142,21 +155,10 @@ def refine_stages(
 ) -> list[ScenarioOutcome]:
     """Refit on each spring re-run and re-run the refined springs (in place), ``outs[j]``
     on ``stands[j]``: one ``run_batch`` call over all of them."""
-    from adaptive_spring.experiment import Job, run_batch
-
     for o in outs:
         if o.status == "ok":
             o.refit = _fit_or_fail(o, lambda o=o: refit(o.spring))
-    ok = [(st, o) for st, o in zip(stands, outs, strict=True) if o.status == "ok"]
-    refined = run_batch([Job(st, o.baseline.scenario, k=o.refit.k, ref=o.refit.alpha0)
-                         for st, o in ok], cancel=cancel)  # fmt: skip
-    for (_, o), run in zip(ok, refined, strict=True):
-        o.refined = run
-        if run.status != "ok":
-            _fail(o, f"refined run: {run.reason}")
-    for o in outs:
-        o.row = table_row(o)
-    return outs
+    return _rerun(stands, outs, "refined", cancel=cancel)
 
 
 def spring_stage(

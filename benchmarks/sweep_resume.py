@@ -24,12 +24,13 @@ import argparse
 import compileall
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from adaptive_spring.store import count_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 AXES = "grid: {m: [3, 4, 5], T: [1, 1.5, 2], A: [0.03, 0.04, 0.05]}\n"
@@ -51,30 +52,17 @@ def run(cmd: list[str]) -> tuple[float, float]:
     return time.perf_counter() - t, ru.ru_utime + ru.ru_stime
 
 
-def stored(db: Path) -> int:
-    if not db.exists():
-        return 0
-    try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
-        try:
-            return con.execute("SELECT COUNT(*) FROM rows").fetchone()[0]
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return 0
-
-
-def killed_at(cmd: list[str], db: Path, rows: int) -> tuple[int, float]:
+def killed_at(cmd: list[str], out: Path, rows: int) -> tuple[int, float]:
     """Start ``cmd``, SIGKILL it once ``rows`` rows are stored: (rows kept, CPU s)."""
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 1800
-    while stored(db) < rows:
+    while count_rows(out) < rows:
         if p.poll() is not None or time.monotonic() > deadline:
             sys.exit("the sweep ended (or stalled) before it was killed")
         time.sleep(0.01)
     os.kill(p.pid, signal.SIGKILL)
     _, _, ru = os.wait4(p.pid, 0)
-    return stored(db), ru.ru_utime + ru.ru_stime
+    return count_rows(out), ru.ru_utime + ru.ru_stime
 
 
 def main() -> None:
@@ -90,8 +78,7 @@ def main() -> None:
                        + AXES)  # fmt: skip
         full, part = Path(tmp) / "full", Path(tmp) / "part"
         full_wall, full_cpu = run(sweep_cmd(cfg, full))
-        kept, kill_cpu = killed_at(sweep_cmd(cfg, part), Path(tmp) / "part.store" / "rows.sqlite",
-                                   a.kill_at)  # fmt: skip
+        kept, kill_cpu = killed_at(sweep_cmd(cfg, part), part, a.kill_at)
         resume_wall, resume_cpu = run(sweep_cmd(cfg, part))
         same = (part / "table.csv").read_bytes() == (full / "table.csv").read_bytes()
         done_wall, done_cpu = run(sweep_cmd(cfg, full))

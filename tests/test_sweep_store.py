@@ -10,7 +10,6 @@ import json
 import math
 import shutil
 import signal
-import sqlite3
 import subprocess
 import sys
 import time
@@ -18,6 +17,8 @@ from pathlib import Path
 
 import pytest
 from conftest import ROOT
+
+from adaptive_spring.store import count_rows
 
 SHORT = "base: {duration: 2.0, warmup_min: 1.0}\n"
 GRID = "name: g\n" + SHORT + "grid: {m: [3, 4, 5], T: [1, 1.5, 2], A: [0.03, 0.04, 0.05]}\n"
@@ -55,19 +56,6 @@ def same_rows(a: list[dict], b: list[dict]) -> None:
             ), (ra["label"], c, fa, fb)
 
 
-def stored_rows(db: Path) -> int:
-    if not db.exists():
-        return 0
-    try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
-        try:
-            return con.execute("SELECT COUNT(*) FROM rows").fetchone()[0]
-        finally:
-            con.close()
-    except sqlite3.Error:  # not created yet
-        return 0
-
-
 @pytest.fixture(scope="module")
 def full(tmp_path_factory) -> tuple[Path, Path]:
     d = tmp_path_factory.mktemp("full")
@@ -83,7 +71,6 @@ def full(tmp_path_factory) -> tuple[Path, Path]:
 def test_sigkill_then_rerun_gives_the_uninterrupted_table(full, tmp_path):
     cfg, ref = full
     out = tmp_path / "o"
-    db = tmp_path / "o.store" / "rows.sqlite"
     proc = subprocess.Popen(
         [sys.executable, "-m", "adaptive_spring", "sweep", str(cfg), "--out", str(out),
          "--no-plots", "--threads", "2"],
@@ -91,14 +78,14 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_table(full, tmp_path):
     )  # fmt: skip
     deadline = time.monotonic() + WAIT_S
     try:
-        while stored_rows(db) < 3:  # poll the store the child writes
+        while count_rows(out) < 3:  # poll the store the child writes
             assert proc.poll() is None, "the sweep ended before it was killed"
             assert time.monotonic() < deadline, "no rows were stored"
             time.sleep(0.02)
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=60)
-    kept = stored_rows(db)
+    kept = count_rows(out)
     assert 3 <= kept < 27, kept
     assert not (out / "table.csv").exists()  # the published files are all-or-nothing
     p = cli(str(cfg), "--out", str(out), "--no-plots")
@@ -106,7 +93,7 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_table(full, tmp_path):
     info = store_info(out)
     assert info["reused"] >= kept and info["reused"] + info["computed"] == 27, info
     same_rows(table(out), table(ref))
-    assert stored_rows(db) == 27  # one row per key, no duplicates
+    assert count_rows(out) == 27  # one row per key, no duplicates
 
 
 def test_rerun_of_a_finished_sweep_computes_nothing(full, tmp_path):
