@@ -383,6 +383,8 @@ def apply_stand(
       compiled: an unmodified copy of ``model`` as compiled (inertia shapes, the
         thigh's length, contact dimensions); None: ``model`` itself is unmodified.
     """
+    import mujoco
+
     m, c = model, compiled if compiled is not None else model
     # the compiled values this works from, read before anything is written
     base = {name: (c.body_mass[b], c.body_inertia[b].copy(), c.body_ipos[b].copy())
@@ -437,6 +439,4 @@ def apply_stand(
     m.actuator_gainprm[act, 0] = params.kp
     m.actuator_biasprm[act, 1] = -params.kp
     m.actuator_biasprm[act, 2] = -params.kv
-    import mujoco
-
     mujoco.mj_setConst(m, mujoco.MjData(m))
