@@ -78,10 +78,12 @@ def test_flood_then_full_rate(procs, tmp_path):
                             str(out), "--json"), timeout=60)
     assert r.p.returncode == 0, r.text()
     s = json.loads(r.stdout())
-    # every frame the stand sent arrived (no gap, no loss); 100 Hz unloaded (200 rows),
-    # a loaded machine may slow the stand itself: the exact rate is the benchmark's
+    # every frame the stand sent arrived (no gap, no loss), and at least 75 % of the 200
+    # rows a 100 Hz stand sends in the 2 s logged; a loaded machine may slow the stand
+    # itself: the exact rate is the benchmark's. (Not the summary's rate_hz: it divides by
+    # the logger's wall time, which a starved logger stretches; seen: 202 rows in 3.4 s.)
     assert s["time_gaps"] == 0 and s["seq_lost"] == 0, s
-    assert s["rows"] >= 150 and s["rate_hz"] > 75, s
+    assert s["rows"] >= 150, s
     sim.signal(2)
     assert sim.wait(30) == 0, sim.text()
     _, m = sim.wait_line(r"(\d+) bad frames received, \d+ overruns, (\d+) peers refused, "
