@@ -108,12 +108,12 @@ def sweep(
     if plots_only and fresh:
         raise AspringError("--plots-only simulates nothing: it cannot be used with --fresh")
     # Fork the plot worker first, so matplotlib loads beside MuJoCo and the simulations.
+    ex = _executor(executor, address=address, workers=workers, threads=threads)
     plotter = PlotWorker.start(preload="adaptive_spring.plots:warm_up") if plots else None
-    try:
+    try:  # a plots-only run simulates nothing: its executor is checked, never started
         _sweep(config, out, check, rtol, threads, quiet, plotter, scenario,
                fresh=fresh, logs=logs, yes=yes, stand=stand, plots_only=plots_only,
-               executor=_executor(executor, address=address, workers=workers, threads=threads),
-               )  # fmt: skip
+               executor=None if plots_only else ex)  # fmt: skip
     finally:
         if plotter is not None:
             plotter.close()

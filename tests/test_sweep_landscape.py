@@ -7,6 +7,7 @@ re-run draws the same figures (maps and landscapes) from the store without simul
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import subprocess
 import sys
@@ -144,6 +145,12 @@ def test_plots_only_draws_the_same_figures_from_the_store_without_simulating(tmp
     assert drawn == pngs(normal)  # the same bytes as the run that simulated
     assert (later / "table.csv").read_bytes() == (normal / "table.csv").read_bytes()
     assert (later / "landscape.csv").read_bytes() == (normal / "landscape.csv").read_bytes()
+    if importlib.util.find_spec("ray") is not None:  # Ray is an optional extra
+        # a plots-only run never starts its executor: an unreachable cluster is not dialled
+        p = cli(str(cfg), "--out", str(later), "--plots-only", "--executor", "ray",
+                "--address", "127.0.0.1:9", pre=NO_SIMULATION)  # fmt: skip
+        assert p.returncode == 0, p.stderr[-2000:]
+        assert pngs(later) == drawn
 
     # an extended grid is not in the store: refused, the results left as they were
     before = {p.name: p.read_bytes() for p in later.iterdir() if p.is_file()}
