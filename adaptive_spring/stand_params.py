@@ -38,6 +38,14 @@ needs a recompile):
   a foot that pivots on one point (the authors' Gazebo foot is a mesh that pivots on its
   vertices). The base body is raised with it (``body_pos``), so the hip-to-foot-centre
   distance stays ``0.105 m + h``; ``geom_rbound`` and ``geom_aabb`` follow.
+- ``ground_tilt``: the ground plane's pitch about the y axis through the foot's contact
+  point at h = 0 (``geom_quat``; its world frame is a constant, set by ``mj_setConst``).
+  The normal of a frictionless contact leans with the plane, so the ground pushes the
+  foot sideways with ``tan(tilt)`` times the normal force, at every instant: a foot held
+  at the edge of its friction cone (a foot that slipped one way and sticks there, as a
+  hard-contact simulator or a real foot on a rough plate leaves it), or a stand's floor
+  that is not level. The foot drifts along the plane until the hip's PD holds it, by
+  millimetres, so the hip-to-foot geometry is kept.
 - ``kp``, ``kv``: the PD gains of the three position actuators
   (``actuator_gainprm``/``actuator_biasprm``); the reference's velocity feed-forward
   ``ctrl = q_ref + (kv/kp)*qdot_ref`` uses the same gains (``experiment.references``).
@@ -110,6 +118,13 @@ def _foot_friction(m: mujoco.MjModel) -> float:
 
 def _foot_radius(m: mujoco.MjModel) -> float:
     return float(m.geom_size[m.geom("foot").id][0])
+
+
+def _ground_tilt(m: mujoco.MjModel) -> float:
+    q = m.geom_quat[m.geom("ground").id]
+    if q[1] or q[3]:
+        raise ConfigError("the stand model's ground plane may be rotated about y only")
+    return float(2.0 * math.atan2(q[2], q[0]))
 
 
 def _kp(m: mujoco.MjModel) -> float:
@@ -204,6 +219,8 @@ FIELDS: tuple[StandField, ...] = (
                _foot_friction, 0.0, 2.0),
     StandField("foot_radius", "m", "radius of the foot's contact sphere (rolls when it sticks)",
                _foot_radius, 1e-4, 0.1),
+    StandField("ground_tilt", "rad", "pitch of the ground plane about y: a frictionless foot's "
+               "reaction leans by it, tangential = tan(tilt)*normal", _ground_tilt, -0.5, 0.5),
     StandField("kp", "N*m/rad", "PD proportional gain of the three joints", _kp, 1.0, 1e5),
     StandField("kv", "N*m*s/rad", "PD derivative gain of the three joints", _kv, 0.0, 1e3),
     StandField("control_rate", "Hz", "controller's reference update and sampling rate "
@@ -243,6 +260,7 @@ class StandParams:
     slider_frictionloss: float
     foot_friction: float
     foot_radius: float
+    ground_tilt: float
     kp: float
     kv: float
     control_rate: float | None
@@ -431,6 +449,8 @@ def apply_stand(
         m.geom_condim[foot], m.geom_condim[ground] = 1, 1
     r = params.foot_radius  # the hip stays 0.105 m + h above the foot's centre
     m.geom_size[foot, 0] = r
+    tilt = np.array([math.cos(params.ground_tilt / 2), 0.0, math.sin(params.ground_tilt / 2), 0.0])
+    mujoco.mju_mulQuat(m.geom_quat[ground], tilt, c.geom_quat[ground].copy())
     m.geom_rbound[foot] = r
     m.geom_aabb[foot, 3:] = r
     # exactly the compiled height for the compiled radius (no rounding in base_z0 - r0 + r)

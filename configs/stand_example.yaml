@@ -32,6 +32,7 @@
 # -- foot contact
 # foot_friction: 0.0        # 1: foot-ground friction coefficient (0: frictionless); [0, 2]
 # foot_radius: 0.02         # m: radius of the foot's contact sphere (rolls when it sticks); [0.0001, 0.1]
+# ground_tilt: 0.0          # rad: pitch of the ground plane about y: a frictionless foot's reaction leans by it, tangential = tan(tilt)*normal; [-0.5, 0.5]
 
 # -- the stand's controller
 # kp: 300.0                 # N*m/rad: PD proportional gain of the three joints; [1, 100000]

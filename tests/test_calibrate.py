@@ -275,3 +275,22 @@ def test_gazebo_config_reads_the_authors_logs():
         assert t.position is not None  # the authors' Position column, axis down
         assert t.fit["k"] == pytest.approx(k, abs=0.06)
         assert t.sem("k") == pytest.approx(sem, rel=0.2)
+
+
+def test_tilt_config_and_its_stand_reproduce_the_logs_it_claims():
+    """configs/calibrate_gazebo_tilt.yaml identifies the lean in place of the offset, and
+    its committed stand gives the k* and alpha0* docs/calibrate.md quotes against the
+    authors' logs (their own fits): within 5 % and 0.1 rad for the h0 = 0.20 m logs, and
+    the known miss on high (k* above the log's by more than 5 %)."""
+    root = Path(__file__).resolve().parents[1] / "configs"
+    cfg = cal.load_calibration(root / "calibrate_gazebo_tilt.yaml")
+    assert [u.name for u in cfg.unknowns] == ["thigh_mass", "foot_friction", "ground_tilt", "kp"]
+    if not cfg.logs[0].path.exists():
+        pytest.skip("../shared/reference/gazebo-logs is not here")
+    stand = load_stand(root / "stand_gazebo_tilt.yaml")
+    assert stand.torque_offset == 0.0 and stand.ground_tilt > 0.1
+    targets = [cal.read_target(c, bins=cfg.bins) for c in cfg.logs]
+    pred = {p["log"]: p for p in cal.predict(stand, targets)}
+    for name in ("baseline", "amp", "freq_high"):
+        assert abs(pred[name]["dk_rel"]) < 0.05 and abs(pred[name]["dalpha0"]) < 0.1, name
+    assert pred["high"]["dk_rel"] > 0.05

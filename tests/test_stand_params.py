@@ -30,8 +30,8 @@ SHORT = Scenario(duration=2.0, warmup_min=1.0)
 ODD = dict(hip_mass=0.7, thigh_mass=0.5, thigh_com=0.12, knee_motor_mass=0.54, shin_mass=0.25,
            shin_com=0.1, foot_mass=0.08, knee_damping=0.05, knee_frictionloss=0.3,
            knee_armature=0.002, hip_damping=0.04, hip_frictionloss=0.2, hip_armature=0.003,
-           slider_damping=2.0, slider_frictionloss=1.5, foot_friction=0.15, kp=250.0,
-           kv=2.0)  # fmt: skip
+           slider_damping=2.0, slider_frictionloss=1.5, foot_friction=0.15, ground_tilt=0.05,
+           kp=250.0, kv=2.0)  # fmt: skip
 
 
 def odd(**more) -> StandParams:
@@ -66,6 +66,41 @@ def test_defaults_are_the_model_files_numbers():
     assert root.find(".//geom[@name='foot']").get("condim") == "1" and d.foot_friction == 0.0
     assert d.knee_motor_mass == 0.0 and d.control_rate is None and d.sample == "after"
     assert (d.torque_offset, d.torque_scale) == (0.0, 1.0)
+    ground = root.find(".//geom[@name='ground']")
+    assert not {"quat", "euler", "axisangle", "zaxis", "xyaxes"} & set(ground.keys())
+    assert d.ground_tilt == 0.0
+
+
+@pytest.mark.parametrize("tilt", [0.08, -0.08])
+def test_a_tilted_ground_leans_a_frictionless_foots_reaction_by_the_tilt(tilt):
+    """A frictionless contact pushes along the plane's normal, (sin, 0, cos)(tilt) for a
+    plane pitched about y: horizontal = tan(tilt) * vertical. The hip's PD holds the
+    foot near the hip's vertical, and the knee motor balances the shin's statics: the
+    contact force's and gravity's moments about the knee axis, by hand."""
+    st = Stand(params=dataclasses.replace(default_stand(), ground_tilt=tilt))
+    r = run(st, Scenario(A=0.0, T=0.5, duration=0.5, warmup_min=2.0))
+    assert r.status == "ok"
+    m, d = st.model, st.data
+    assert d.ncon == 1
+    f6 = np.zeros(6)
+    mujoco.mj_contactForce(m, d, 0, f6)
+    force = d.contact[0].frame.reshape(3, 3).T @ f6[:3]  # world frame
+    force *= np.sign(force[2])  # the ground's push on the foot: up
+    assert force[0] / force[2] == pytest.approx(np.tan(tilt), rel=1e-6)
+    foot, hip = d.geom_xpos[m.geom("foot").id], d.xpos[m.body("thigh").id]
+    assert abs(foot[0] - hip[0]) < 0.01
+    knee = d.xanchor[m.joint("knee").id]
+    contact = d.contact[0].pos
+    moment = np.cross(contact - knee, force)[1]
+    for body in ("shin", "foot"):
+        b = m.body(body).id
+        moment += np.cross(d.xipos[b] - knee, [0, 0, -9.81 * m.body_mass[b]])[1]
+    assert d.actuator_force[m.actuator("knee").id] == pytest.approx(-moment, rel=2e-3)
+    # against a level ground, a lean pushing the foot to +x unloads the knee (its torque,
+    # negative, grows towards 0), one to -x loads it: the sign of the lean's moment
+    flat = run(Stand(), Scenario(A=0.0, T=0.5, duration=0.5, warmup_min=2.0))
+    change = r.log["tau_motor"][-1] - flat.log["tau_motor"][-1]
+    assert np.sign(change) == np.sign(force[0] * (knee[2] - contact[2])) and abs(change) > 0.1
 
 
 def test_every_field_has_unit_bounds_and_help_and_the_default_is_within_them():
@@ -153,6 +188,7 @@ def _edited_xml(p: StandParams) -> str:
         el = root.find(f".//geom[@name='{geom}']")
         el.set("condim", "3")
         el.set("friction", f"{p.foot_friction!r} 0.005 0.0001")
+    root.find(".//geom[@name='ground']").set("axisangle", f"0 1 0 {p.ground_tilt!r}")
     root.find("default/position").set("kp", repr(p.kp))
     root.find("default/position").set("kv", repr(p.kv))
     return ET.tostring(root, encoding="unicode")

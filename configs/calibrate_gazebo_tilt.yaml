@@ -1,0 +1,32 @@
+# Calibrate the twin on the authors' four no-spring Gazebo logs, as calibrate_gazebo.yaml
+# does, with no torque-sensor offset: the foot's reaction leans instead (ground_tilt, the
+# foot held at the edge of its friction cone), beside a sticking foot and a heavier leg.
+# Every parameter is physical. `aspring calibrate configs/calibrate_gazebo_tilt.yaml`;
+# docs/calibrate.md compares the two. Paths are relative to this file; SI units, rad.
+name: calibrate_gazebo_tilt
+stand:
+  sample: before        # the authors' torque is sampled just before each 100 Hz update
+  foot_radius: 0.002    # their foot is a mesh that pivots on a point; a 2 cm sphere rolls
+identify:
+  thigh_mass: {min: 0.2, max: 2.5, initial: 1.09}      # kg; built-in 0.45
+  foot_friction: {min: 0.0, max: 0.4, initial: 0.134}  # built-in 0 (frictionless)
+  ground_tilt: {min: 0.0, max: 0.4, initial: 0.05}     # rad; tan = tangential/normal
+  kp: {min: 100, max: 1500, initial: 493}              # N*m/rad; the paper's 300
+solver: {max_nfev: 20, diff_step: 0.02, bins: 50}
+logs:
+  - name: baseline
+    path: ../../shared/reference/gazebo-logs/Without_spring_baseline.csv
+    with: ../../shared/reference/gazebo-logs/With_spring_baseline.csv
+    scenario: {m: 4.1, T: 1.88, A: 0.05, h0: 0.20}
+  - name: amp
+    path: ../../shared/reference/gazebo-logs/Without_spring_amp.csv
+    with: ../../shared/reference/gazebo-logs/With_spring_amp.csv
+    scenario: {m: 4.1, T: 1.88, A: 0.08, h0: 0.20}
+  - name: high
+    path: ../../shared/reference/gazebo-logs/Without_spring_high.csv
+    with: ../../shared/reference/gazebo-logs/With_spring_high.csv
+    scenario: {m: 4.1, T: 1.88, A: 0.05, h0: 0.15}
+  - name: freq_high
+    path: ../../shared/reference/gazebo-logs/Without_spring_freq_high.csv
+    with: ../../shared/reference/gazebo-logs/With_spring_freq_high.csv
+    scenario: {m: 4.1, T: 0.94, A: 0.05, h0: 0.20}
