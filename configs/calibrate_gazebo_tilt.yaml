@@ -1,17 +1,18 @@
 # Calibrate the twin on the authors' four no-spring Gazebo logs, as calibrate_gazebo.yaml
 # does, with no torque-sensor offset: the foot's reaction leans instead (ground_tilt, the
 # foot held at the edge of its friction cone), beside a sticking foot and a heavier leg.
-# Every parameter is physical. `aspring calibrate configs/calibrate_gazebo_tilt.yaml`;
+# Every parameter is physical; the start is calibrate_gazebo.yaml's (the built-in stand,
+# the URDF's mu = 0.2, the paper's kp). `aspring calibrate configs/calibrate_gazebo_tilt.yaml`;
 # docs/calibrate.md compares the two. Paths are relative to this file; SI units, rad.
 name: calibrate_gazebo_tilt
 stand:
   sample: before        # the authors' torque is sampled just before each 100 Hz update
   foot_radius: 0.002    # their foot is a mesh that pivots on a point; a 2 cm sphere rolls
 identify:
-  thigh_mass: {min: 0.2, max: 2.5, initial: 1.09}      # kg; built-in 0.45
-  foot_friction: {min: 0.0, max: 0.4, initial: 0.134}  # built-in 0 (frictionless)
-  ground_tilt: {min: 0.0, max: 0.4, initial: 0.05}     # rad; tan = tangential/normal
-  kp: {min: 100, max: 1500, initial: 493}              # N*m/rad; the paper's 300
+  thigh_mass: {min: 0.2, max: 2.5, initial: 0.45}      # kg; built-in 0.45
+  foot_friction: {min: 0.0, max: 0.4, initial: 0.2}    # built-in 0 (frictionless)
+  ground_tilt: {min: 0.0, max: 0.4, initial: 0.0}      # rad; tan = tangential/normal
+  kp: {min: 100, max: 1500, initial: 300}              # N*m/rad; the paper's 300
 solver: {max_nfev: 20, diff_step: 0.02, bins: 50}
 logs:
   - name: baseline
