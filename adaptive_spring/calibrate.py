@@ -668,23 +668,36 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
 
 
-def residuals(twin: TwinRun, target: Target, *, weights: dict) -> np.ndarray:
-    """The residual vector of one log (module docstring): torque bins, angle bins,
-    position bins (where the log has it), k, alpha0."""
+def residual_blocks(twin: TwinRun, target: Target, *, weights: dict) -> dict[str, np.ndarray]:
+    """The residuals of one log by block (module docstring), in ``BLOCKS`` order: torque
+    bins, angle bins, position bins (where the log has it), k, alpha0; a block of weight 0
+    is left out."""
     nb = target.nb
-    parts = []
+    parts = {}
     for block, mine, theirs in (("torque", twin.torque, target.torque),
                                 ("angle", twin.angle, target.angle),
                                 ("position", twin.position, target.position)):  # fmt: skip
         if theirs is None or not weights[block]:
             continue
         scale = target.sem(block) * math.sqrt(nb)
-        parts.append(weights[block] * (mine.mean - theirs.mean) / scale)
+        parts[block] = weights[block] * (mine.mean - theirs.mean) / scale
     for block, mine, theirs in (("k", twin.k, target.fit["k"]),
                                 ("alpha0", twin.alpha0, target.fit["alpha0"])):  # fmt: skip
         if weights[block]:
-            parts.append(np.array([weights[block] * (mine - theirs) / target.sem(block)]))
-    return np.concatenate(parts)
+            parts[block] = np.array([weights[block] * (mine - theirs) / target.sem(block)])
+    return parts
+
+
+def residuals(twin: TwinRun, target: Target, *, weights: dict) -> np.ndarray:
+    """The residual vector of one log: ``residual_blocks`` end to end."""
+    return np.concatenate(list(residual_blocks(twin, target, weights=weights).values()))
+
+
+def block_costs(twin: TwinRun, target: Target, *, weights: dict) -> dict[str, float]:
+    """Each block's share of the cost (half its sum of squared residuals): which part of
+    a log the optimiser is trading against which."""
+    parts = residual_blocks(twin, target, weights=weights)
+    return {b: 0.5 * float(r @ r) for b, r in parts.items()}
 
 
 def block_count(target: Target, *, weights: dict) -> int:

@@ -4,10 +4,11 @@ file of the calibrated stand, and ``fig_calibration.png``.
 Report keys (``report``): ``logs`` (per log: ``log``; ``builtin``, the built-in stand,
 today's twin; ``before``, the optimiser's starting stand; ``after``; each with
 k, alpha0, P0, mean_torque, loop_width and, for the twin, the RMS errors of its mean
-cycle against the log's), ``params`` (value, std, bounds, ``at_bound``,
-``determined``), ``correlation``, ``warnings``, ``stand`` (every parameter of the
-calibrated stand), the optimiser's counts and ``conventions``. Floats are full
-precision; NaN is None.
+cycle against the log's; ``cost_blocks``, each residual block's share of the cost
+before and after, which says what the optimiser traded for what), ``params`` (value,
+std, bounds, ``at_bound``, ``determined``), ``correlation``, ``warnings``, ``stand``
+(every parameter of the calibrated stand), the optimiser's counts and ``conventions``.
+Floats are full precision; NaN is None.
 
 Loop width (``calibrate.loop_width``): the mean cycle's enclosed torque-angle area over
 its angle range, N*m; its sign is the loop's direction (positive: counter-clockwise in
@@ -27,6 +28,7 @@ from adaptive_spring.calibrate import (
     CalibrationResult,
     Target,
     TwinRun,
+    block_costs,
     errors,
 )
 from adaptive_spring.errors import InputError, clip
@@ -66,7 +68,9 @@ def _twin(tr: TwinRun, t: Target) -> dict:
     }  # fmt: skip
 
 
-def log_entry(t: Target, before: TwinRun, after: TwinRun, builtin: TwinRun) -> dict:
+def log_entry(
+    t: Target, before: TwinRun, after: TwinRun, builtin: TwinRun, *, weights: dict
+) -> dict:
     f = t.fit
     n = math.sqrt(t.n_cycles)
     return {
@@ -87,6 +91,8 @@ def log_entry(t: Target, before: TwinRun, after: TwinRun, builtin: TwinRun) -> d
         "builtin": _twin(builtin, t),
         "before": _twin(before, t),
         "after": _twin(after, t),
+        "cost_blocks": {"before": block_costs(before, t, weights=weights),
+                        "after": block_costs(after, t, weights=weights)},
     }  # fmt: skip
 
 
@@ -99,7 +105,7 @@ def report(result: CalibrationResult) -> dict:
     r = {
         "config": cfg.source,
         "name": cfg.name,
-        "logs": [log_entry(t, b, a, i) for t, b, a, i in
+        "logs": [log_entry(t, b, a, i, weights=cfg.weights) for t, b, a, i in
                  zip(result.targets, result.before, result.after, result.builtin, strict=True)],
         "params": [{
             "name": p.name, "unit": p.unit, "value": p.value, "std": p.std,
@@ -171,6 +177,12 @@ def table(r: dict) -> str:
     lines += ["", f"cost {r['cost_before']:.6g} -> {r['cost_after']:.6g}; "
                   f"{r['twin_runs']} twin runs, {r['optimizer']['nfev']} evaluations, "
                   f"{r['wall_s']:.1f} s; {r['optimizer']['message']}"]  # fmt: skip
+    blocks = [b for b in BLOCKS if any(b in e["cost_blocks"]["after"] for e in r["logs"])]
+    lines += ["", "cost after, by block (half the sum of squared residuals)",
+              f"{'log':<12} " + " ".join(f"{b:>9}" for b in blocks)]
+    for e in r["logs"]:
+        c = e["cost_blocks"]["after"]
+        lines.append(f"{e['name']:<12} " + " ".join(_g(c.get(b), ".4g").rjust(9) for b in blocks))
     names = r["correlation"]["params"]
     if len(names) > 1:
         lines += ["", "correlation"]

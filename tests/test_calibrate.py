@@ -103,6 +103,13 @@ def test_recovers_a_known_stand_within_its_uncertainty(tmp_path, twin_logs):
     before = [e["before"]["rms_torque"] for e in r["logs"]]
     after = [e["after"]["rms_torque"] for e in r["logs"]]
     assert all(a < b for a, b in zip(after, before, strict=True))
+    # the blocks' shares add up to the optimiser's cost, before and after: every residual
+    # is in one block and only one
+    for when, cost in (("before", res.cost_before), ("after", res.cost_after)):
+        shares = [e["cost_blocks"][when] for e in r["logs"]]
+        assert all(set(c) == {"torque", "angle", "position", "k", "alpha0"} for c in shares)
+        assert sum(sum(c.values()) for c in shares) == pytest.approx(cost, rel=1e-12)
+    assert "cost after, by block" in rep.table(r)
     # the stand file round-trips through load_stand
     f = tmp_path / "stand.yaml"
     rep.write_stand(res, f)
