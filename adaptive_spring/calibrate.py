@@ -45,6 +45,12 @@ difference of ``diff_step`` (default 0.02 of each range; a sticking foot makes t
 non-smooth on finer scales), stepping inwards at a bound; all candidate stands of one
 Jacobian go to the twin as one batch (``experiment.run_batch``, ``nthread`` threads).
 
+With ``solver: {starts: N}`` the optimiser runs N times, from the config's initial values
+and from ``N - 1`` points of a seeded Latin hypercube over the bounds
+(:func:`start_points`), and keeps the lowest cost; the report lists every start's end.
+A start that ends within 5 % of the best cost at a stand more than 2 standard deviations
+away is a warning (:func:`competing_minima`): the logs admit more than one stand.
+
 Identifiability, at the optimum (:func:`uncertainty`): the covariance
 ``s2 * pinv(J^T J)`` with ``s2 = sum(r**2)/(blocks - n)`` (model error dominates, so
 the residual scale is estimated; each block counts as one measurement), the standard
@@ -95,7 +101,9 @@ LOG_KEYS = {"name", "path", "scenario", "spring", "columns", "window", "with"}
 COLUMN_KEYS = {"angle_col", "torque_col", "time_col", "dt", "negate_torque", "position_col",
                "position_axis"}  # fmt: skip
 TOP_KEYS = {"name", "stand", "identify", "logs", "weights", "solver", "base"}
-SOLVER_KEYS = {"max_nfev", "diff_step", "bins"}
+SOLVER_KEYS = {"max_nfev", "diff_step", "bins", "starts"}
+MAX_STARTS = 64
+SAME_COST = 0.05  # two minima within this fraction of the best cost compete
 
 
 # -- the config ---------------------------------------------------------------------------
@@ -162,6 +170,7 @@ class CalibrationConfig:
     max_nfev: int = MAX_NFEV
     diff_step: float = DIFF_STEP
     bins: int = BINS
+    starts: int = 1
 
     def initial_stand(self) -> StandParams:
         return self.stand_at([u.initial for u in self.unknowns])
@@ -314,7 +323,7 @@ def parse_calibration(data: object, *, source: str, base_dir: Path) -> Calibrati
         identify:                     # stand parameters to fit, with bounds (their units)
           thigh_mass: {min: 0.2, max: 3.0, initial: 0.45}   # initial: default the stand's
         weights: {torque: 1, angle: 1, position: 1, k: 1, alpha0: 1}
-        solver: {max_nfev: 30, diff_step: 0.02, bins: 50}
+        solver: {max_nfev: 30, diff_step: 0.02, bins: 50, starts: 1}   # starts: multi-start
         base: {warmup_min: 5.0}       # scenario fields shared by every log
         logs:
           - name: baseline
@@ -363,6 +372,9 @@ def parse_calibration(data: object, *, source: str, base_dir: Path) -> Calibrati
     bins = solver.get("bins", BINS)
     if not isinstance(bins, int) or isinstance(bins, bool) or not 4 <= bins <= 1000:
         raise ConfigError(f"{source}: solver.bins must be an integer in [4, 1000]")
+    starts = solver.get("starts", 1)
+    if not isinstance(starts, int) or isinstance(starts, bool) or not 1 <= starts <= MAX_STARTS:
+        raise ConfigError(f"{source}: solver.starts must be an integer in [1, {MAX_STARTS}]")
     base = _mapping(top.get("base", {}), where=f"{source}: base")
     _unknown_keys(base, set(SCHEMA.by_name), where=f"{source}: base")
     raw_logs = top.get("logs")
@@ -403,7 +415,8 @@ def parse_calibration(data: object, *, source: str, base_dir: Path) -> Calibrati
         logs.append(LogCase(label, path, scenario, (k, a0), read, pcol, psign, window, with_path))
     return CalibrationConfig(name=name, source=source, logs=tuple(logs), unknowns=unknowns,
                              stand=stand, stand_file=stand_file, weights=weights,
-                             max_nfev=max_nfev, diff_step=diff_step, bins=bins)  # fmt: skip
+                             max_nfev=max_nfev, diff_step=diff_step, bins=bins,
+                             starts=starts)  # fmt: skip
 
 
 def load_calibration(path: Path | str) -> CalibrationConfig:
@@ -758,6 +771,7 @@ class CalibrationResult:
     wall_s: float
     success: bool
     message: str
+    starts: list[dict] = field(default_factory=list)
 
 
 def uncertainty(
@@ -890,9 +904,17 @@ def calibrate(
     x0 = np.array([u.scale(u.initial) for u in unknowns])
     r0, before = evaluate([x0])[0]
     builtin = twin.predict([default_stand()], targets)[0]
-    sol = least_squares(fun, x0, jac=jac, bounds=(0.0, 1.0), method="trf",
-                        max_nfev=config.max_nfev, xtol=1e-4, ftol=1e-4, gtol=1e-6)  # fmt: skip
-    x = np.clip(sol.x, 0.0, 1.0)
+    runs = []
+    for j, start in enumerate(start_points(x0, config.starts)):
+        if progress is not None and config.starts > 1:
+            progress(f"start {j + 1} of {config.starts}")
+        sol = least_squares(fun, start, jac=jac, bounds=(0.0, 1.0), method="trf",
+                            max_nfev=config.max_nfev, xtol=1e-4, ftol=1e-4, gtol=1e-6)  # fmt: skip
+        x = np.clip(sol.x, 0.0, 1.0)
+        r = evaluate([x])[0][0]
+        runs.append((0.5 * float(r @ r), j, x, start, sol))
+    runs.sort(key=lambda run: (run[0], run[1]))  # by cost; a tie goes to the earlier start
+    _, best, x, _, sol = runs[0]
     r1, after = evaluate([x])[0]
     J = jac(x)
     blocks = sum(block_count(t, weights=config.weights) for t in targets)
@@ -900,6 +922,12 @@ def calibrate(
     if blocks <= len(unknowns):
         warns.append(f"{blocks} residual blocks for {len(unknowns)} parameters: the residual "
                      "scale is not estimated, the uncertainties assume s2 = sum(r^2)")
+    starts = [{"start": j + 1, "cost": c,
+               "initial": {u.name: u.unscale(v) for u, v in zip(unknowns, x_start, strict=True)},
+               "found": {u.name: u.unscale(v) for u, v in zip(unknowns, xj, strict=True)},
+               "nfev": int(sj.nfev), "message": str(sj.message)}
+              for c, j, xj, x_start, sj in runs]  # fmt: skip
+    warns += competing_minima(starts, params, best=best + 1)
     stand = config.stand_at([p.value for p in params])
     return CalibrationResult(
         config=config, targets=targets, before_stand=config.initial_stand(), stand=stand,
@@ -907,8 +935,40 @@ def calibrate(
         warnings=warns,
         cost_before=0.5 * float(r0 @ r0), cost_after=0.5 * float(r1 @ r1), nfev=int(sol.nfev),
         njev=int(sol.njev or 0), twin_runs=twin.runs, wall_s=time.perf_counter() - wall,
-        success=bool(sol.success), message=str(sol.message),
+        success=bool(sol.success), message=str(sol.message), starts=starts,
     )  # fmt: skip
+
+
+def start_points(x0: np.ndarray, n: int) -> list[np.ndarray]:
+    """The optimiser's starts, in parameters scaled to [0, 1]: the config's initial values,
+    then ``n - 1`` points of a Latin hypercube over the bounds (seeded: the same every
+    run), so that each parameter's range is covered in ``n - 1`` even strata."""
+    points = [np.asarray(x0, dtype=float)]
+    if n > 1:
+        m, d = n - 1, x0.size
+        rng = np.random.default_rng(0)
+        strata = np.array([rng.permutation(m) for _ in range(d)]).T  # (m, d)
+        points += list((strata + rng.random((m, d))) / m)
+    return points
+
+
+def competing_minima(starts: list[dict], params: list[ParamEstimate], *, best: int) -> list[str]:
+    """Warnings for starts that end within ``SAME_COST`` of the best cost at a stand more
+    than 2 standard deviations away in some parameter: the logs admit both."""
+    out = []
+    top = next(s for s in starts if s["start"] == best)
+    for s in starts:
+        if s is top or s["cost"] > (1 + SAME_COST) * top["cost"]:
+            continue
+        far = [p for p in params if math.isfinite(p.std)
+               and abs(s["found"][p.name] - p.value) > 2 * p.std]  # fmt: skip
+        if far:
+            what = ", ".join(f"{p.name} = {s['found'][p.name]:.4g} (best {p.value:.4g} "
+                             f"+- {p.std:.2g})" for p in far)  # fmt: skip
+            out.append(f"start {s['start']} ends at cost {s['cost']:.4g}, within "
+                       f"{SAME_COST:.0%} of the best ({top['cost']:.4g}), at {what}: the logs "
+                       "admit more than one stand")  # fmt: skip
+    return out
 
 
 # -- prediction -------------------------------------------------------------------------------

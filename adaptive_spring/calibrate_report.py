@@ -7,8 +7,9 @@ k, alpha0, P0, mean_torque, loop_width and, for the twin, the RMS errors of its 
 cycle against the log's; ``cost_blocks``, each residual block's share of the cost
 before and after, which says what the optimiser traded for what), ``params`` (value,
 std, bounds, ``at_bound``, ``determined``), ``correlation``, ``warnings``, ``stand``
-(every parameter of the calibrated stand), the optimiser's counts and ``conventions``.
-Floats are full precision; NaN is None.
+(every parameter of the calibrated stand), ``starts`` (each start's initial values, the
+stand it ended at and its cost, best first), the optimiser's counts and
+``conventions``. Floats are full precision; NaN is None.
 
 Loop width (``calibrate.loop_width``): the mean cycle's enclosed torque-angle area over
 its angle range, N*m; its sign is the loop's direction (positive: counter-clockwise in
@@ -121,7 +122,8 @@ def report(result: CalibrationResult) -> dict:
         "optimizer": {"method": "scipy.optimize.least_squares (trf)", "nfev": result.nfev,
                       "njev": result.njev, "success": result.success,
                       "message": result.message, "diff_step": cfg.diff_step,
-                      "max_nfev": cfg.max_nfev},
+                      "max_nfev": cfg.max_nfev, "starts": cfg.starts},
+        "starts": result.starts,
         "twin_runs": result.twin_runs,
         "wall_s": result.wall_s,
         "weights": cfg.weights,
@@ -177,6 +179,11 @@ def table(r: dict) -> str:
     lines += ["", f"cost {r['cost_before']:.6g} -> {r['cost_after']:.6g}; "
                   f"{r['twin_runs']} twin runs, {r['optimizer']['nfev']} evaluations, "
                   f"{r['wall_s']:.1f} s; {r['optimizer']['message']}"]  # fmt: skip
+    if len(r["starts"]) > 1:
+        lines += ["", "starts, by cost (the first is the one reported)"]
+        for st in r["starts"]:
+            found = ", ".join(f"{k}={_g(v, '.4g')}" for k, v in st["found"].items())
+            lines.append(f"  start {st['start']:>2}: cost {_g(st['cost'], '.6g')} at {found}")
     blocks = [b for b in BLOCKS if any(b in e["cost_blocks"]["after"] for e in r["logs"])]
     lines += ["", "cost after, by block (half the sum of squared residuals)",
               f"{'log':<12} " + " ".join(f"{b:>9}" for b in blocks)]

@@ -13,7 +13,7 @@ identify:
   foot_friction: {min: 0.0, max: 0.4, initial: 0.2}    # built-in 0 (frictionless)
   ground_tilt: {min: 0.0, max: 0.4, initial: 0.0}      # rad; tan = tangential/normal
   kp: {min: 100, max: 1500, initial: 300}              # N*m/rad; the paper's 300
-solver: {max_nfev: 20, diff_step: 0.02, bins: 50}
+solver: {max_nfev: 20, diff_step: 0.02, bins: 50, starts: 4}  # its minima compete
 logs:
   - name: baseline
     path: ../../shared/reference/gazebo-logs/Without_spring_baseline.csv

@@ -301,3 +301,53 @@ def test_tilt_config_and_its_stand_reproduce_the_logs_it_claims():
     for name in ("baseline", "amp", "freq_high"):
         assert abs(pred[name]["dk_rel"]) < 0.05 and abs(pred[name]["dalpha0"]) < 0.1, name
     assert pred["high"]["dk_rel"] > 0.05
+
+
+def test_multi_start_runs_each_start_and_keeps_the_best(tmp_path, offset_log):
+    """solver.starts: the config's start, then a seeded Latin hypercube (one point per
+    stratum of each range); every start is reported, best first, and the result is the
+    best one's. A one-parameter offset is convex: every start finds it."""
+    text = config_text({"fast": offset_log}, "  torque_offset: {min: -3.0, max: 3.0}")
+    cfg = load(tmp_path, text.replace("{max_nfev: 25}", "{max_nfev: 25, starts: 3}"))
+    assert cfg.starts == 3
+    res = cal.calibrate(cfg, nthread=2)
+    assert len(res.starts) == 3
+    assert [s["cost"] for s in res.starts] == sorted(s["cost"] for s in res.starts)
+    assert res.starts[0]["cost"] == pytest.approx(res.cost_after, rel=1e-12)
+    (p,) = res.params
+    assert res.starts[0]["found"]["torque_offset"] == pytest.approx(p.value, rel=1e-12)
+    initial = sorted(s["initial"]["torque_offset"] for s in res.starts if s["start"] > 1)
+    assert -3.0 <= initial[0] < 0.0 <= initial[1] < 3.0  # one per half of the range
+    assert next(s for s in res.starts if s["start"] == 1)["initial"]["torque_offset"] == 0.0
+    for s in res.starts:
+        assert abs(s["found"]["torque_offset"] - 0.8) <= 3 * p.std, s
+    assert not any("more than one stand" in w for w in res.warnings)
+    r = rep.report(res)
+    assert r["starts"] == res.starts and r["optimizer"]["starts"] == 3
+    assert "starts, by cost" in rep.table(r)
+    # the same starts every run (seeded), and starts: 1 is the config's initial alone
+    again = cal.start_points(np.array([0.5]), 3)
+    twice = cal.start_points(np.array([0.5]), 3)
+    assert [x.tolist() for x in again] == [x.tolist() for x in twice]
+    assert [x.tolist() for x in cal.start_points(np.array([0.25, 0.5]), 1)] == [[0.25, 0.5]]
+
+
+def test_competing_minima_are_a_warning():
+    est = [cal.ParamEstimate(name="thigh_mass", unit="kg", lo=0.2, hi=2.5, initial=0.45,
+                             value=1.0, std=0.05, at_bound="", determined=True)]
+    starts = [{"start": 1, "cost": 100.0, "found": {"thigh_mass": 1.0}},
+              {"start": 2, "cost": 104.0, "found": {"thigh_mass": 1.3}},  # within 5 %, 6 std
+              {"start": 3, "cost": 104.0, "found": {"thigh_mass": 1.05}},  # 1 std: the same
+              {"start": 4, "cost": 120.0, "found": {"thigh_mass": 2.0}}]  # far worse
+    (w,) = cal.competing_minima(starts, est, best=1)
+    assert w.startswith("start 2 ends at cost 104, within 5% of the best (100), at "
+                        "thigh_mass = 1.3 (best 1 +- 0.05)")  # fmt: skip
+
+
+@pytest.mark.parametrize("value", ["0", "65", "2.5", "true", "'3'"])
+def test_bad_starts_is_one_line(tmp_path, offset_log, value):
+    text = config_text({"fast": offset_log}, "  torque_offset: {min: -3.0, max: 3.0}")
+    p = tmp_path / "cal.yaml"
+    p.write_text(text.replace("{max_nfev: 25}", f"{{max_nfev: 25, starts: {value}}}"))
+    with pytest.raises(ConfigError, match=r"solver\.starts must be an integer in \[1, 64\]"):
+        cal.load_calibration(p)
