@@ -30,10 +30,16 @@ task first checks that its worker has the driver's versions of aspring, MuJoCo a
 model file (the store key's ``key_context``), so a row computed on any node is the row
 its key promises.
 
+The landscape stage of a spring grid (``RayExecutor.landscapes``) goes out the same
+way: each scenario's springs in tasks of up to ``chunk`` springs, ``run_springs_chunk``
+running ``landscape.run_springs`` on one CPU; the driver stores a scenario's points once
+all its tasks are back.
+
 **Faults.** A task whose worker process dies (``kill -9``, the kernel's or Ray's
 out-of-memory killer, a lost node) is run again by Ray once (``max_retries=1``). A chunk
-that died twice is split into chunks of one scenario; a scenario whose own task died
-twice is stored with status "failed" and the reason (``--fresh`` tries it again). An
+that died twice is split into chunks of one scenario (of one spring); a scenario (a
+spring) whose own task died twice is stored with status "failed" and the reason
+(``--fresh`` tries it again). An
 exception raised by the task's code (a bug, a version mismatch) stops the sweep, as it
 would on the local executor.
 
@@ -142,16 +148,8 @@ def run_chunk(
     runs' logs dropped where ``spooled(spool, outcome)`` is false. ``context``: the
     driver's ``key_context``, which this worker must share; ``stand``: the stand
     description every model gets (None: the built-in stand)."""
-    if pid_dir is not None:
-        path = Path(pid_dir) / f"{os.getpid()}-{time.monotonic_ns()}.json"
-        atomic_write(path, json.dumps({"pid": os.getpid(), "indices": [i for i, _, _ in chunk]}))
-    mine = key_context(refine=refine, stand=stand)
-    if mine != context:
-        diff = ", ".join(f"{k} {mine.get(k)!r} (driver: {context.get(k)!r})"
-                         for k in sorted(set(mine) | set(context))
-                         if mine.get(k) != context.get(k))  # fmt: skip
-        raise AspringError(f"Ray worker on {socket.gethostname()} differs from the driver: "
-                           f"{diff}; install the same versions on every node")  # fmt: skip
+    _task_start(pid_dir, {"indices": [i for i, _, _ in chunk]})
+    _same_context(context, refine=refine, stand=stand)
     stands = _STANDS.setdefault(stand, [])
     while len(stands) < len(chunk):
         stands.append(Stand(params=stand))
@@ -163,6 +161,47 @@ def run_chunk(
                 if (run := getattr(o, kind)) is not None:
                     run.log = {}
     return [(i, o) for (i, _, _), o in zip(chunk, outs, strict=True)]
+
+
+def run_springs_chunk(
+    index: int, scenario: Scenario, springs: list[tuple[float, float]], *, refine: bool,
+    context: dict, pid_dir: str | None = None, stand: StandParams | None = None,
+) -> list[dict]:  # fmt: skip
+    """One landscape task: the springs ``(k, alpha0)`` on scenario ``index`` through
+    ``landscape.run_springs``, one run at a time on this worker's CPU; the points in
+    order (``LANDSCAPE_COLUMNS`` less ``label``)."""
+    from adaptive_spring.landscape import run_springs
+
+    _task_start(pid_dir, {"indices": [index], "springs": [list(sp) for sp in springs]})
+    _same_context(context, refine=refine, stand=stand)
+    stands = _STANDS.setdefault(stand, [])
+    if not stands:
+        stands.append(Stand(params=stand))
+    return run_springs(scenario, springs, stands=stands[:1])
+
+
+def _task_start(pid_dir: str | None, what: dict) -> None:
+    if pid_dir is not None:
+        path = Path(pid_dir) / f"{os.getpid()}-{time.monotonic_ns()}.json"
+        atomic_write(path, json.dumps({"pid": os.getpid(), **what}))
+
+
+def _same_context(context: dict, *, refine: bool, stand: StandParams | None) -> None:
+    """Refuse a task on a worker whose versions differ from the driver's ``context``."""
+    mine = key_context(refine=refine, stand=stand)
+    if mine != context:
+        diff = ", ".join(f"{k} {mine.get(k)!r} (driver: {context.get(k)!r})"
+                         for k in sorted(set(mine) | set(context))
+                         if mine.get(k) != context.get(k))  # fmt: skip
+        raise AspringError(f"Ray worker on {socket.gethostname()} differs from the driver: "
+                           f"{diff}; install the same versions on every node")  # fmt: skip
+
+
+def died_point(k: float, alpha0: float, reason: str) -> dict:
+    """The stored landscape point of a spring whose worker died twice: status "failed"."""
+    nan = float("nan")
+    return {"k": float(k), "alpha0": float(alpha0), "E": nan, "P": nan, "status": "failed",
+            "reason": reason}
 
 
 def died_outcome(scenario: Scenario, label: str, reason: str) -> ScenarioOutcome:
@@ -245,6 +284,7 @@ class RayExecutor:
         self._ray: Any = None
         self._keeper: _Keeper | None = None
         self._task: Any = None
+        self._springs_task: Any = None
 
     def start(self) -> RayExecutor:
         """Start the local instance, or join the cluster at ``address``."""
@@ -274,6 +314,7 @@ class RayExecutor:
             raise AspringError(f"{what}: the cluster has no CPUs")
         self.workers = self._want_workers or cpus
         self._task = ray.remote(num_cpus=1, max_retries=1)(run_chunk)
+        self._springs_task = ray.remote(num_cpus=1, max_retries=1)(run_springs_chunk)
         return self
 
     def close(self) -> None:
@@ -296,6 +337,49 @@ class RayExecutor:
         return isinstance(e, (x.WorkerCrashedError, x.OutOfMemoryError, x.NodeDiedError,
                               x.ObjectLostError))  # fmt: skip
 
+    def _pump(
+        self, queue: deque, submit: Callable[[Any], Any], on_ok: Callable[[Any, Any], None],
+        on_died: Callable[[Any, Exception], None],
+    ) -> None:  # fmt: skip
+        """Run the items of ``queue`` as Ray tasks, at most ``2 * workers`` in flight
+        (bounded memory, as in ``sweep.drive``): ``submit(item)`` starts one and returns
+        its ref; ``on_ok(item, result)``, or ``on_died(item, error)`` when its worker died
+        twice, runs here in completion order and may queue more items. An exception from
+        a task's code stops the run, as on the local executor; anything raised here
+        (Ctrl-C included) cancels the tasks in flight first (which kills their workers)."""
+        ray = self._ray
+        pending: dict[Any, Any] = {}
+        try:
+            while queue or pending:
+                while queue and len(pending) < 2 * self.workers:
+                    item = queue.popleft()
+                    pending[submit(item)] = item
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=WAIT_S)
+                for ref in ready:
+                    item = pending.pop(ref)
+                    try:
+                        got = ray.get(ref)
+                    except ray.exceptions.RayTaskError as e:  # raised by the task's code
+                        cause = e.cause
+                        if isinstance(cause, AspringError):
+                            raise AspringError(str(cause)) from None
+                        raise RuntimeError(f"a Ray task failed: {type(cause).__name__}: "
+                                           f"{cause}") from None  # fmt: skip
+                    except ray.exceptions.RayError as e:
+                        if not self._died(e):
+                            what = clip(_first_line(e), 300)
+                            raise AspringError(f"Ray: {type(e).__name__}: {what}") from None
+                        on_died(item, e)
+                        continue
+                    on_ok(item, got)
+        except BaseException:
+            for ref in pending:
+                try:
+                    ray.cancel(ref, force=True)
+                except Exception:  # noqa: BLE001 - already finished or gone
+                    pass
+            raise
+
     def drive(
         self, cfg: SweepConfig, indices: list[int],
         on_outcome: Callable[[int, ScenarioOutcome], None], *,
@@ -308,13 +392,12 @@ class RayExecutor:
         the wall time, s."""
         if self._task is None:
             raise RuntimeError("RayExecutor.drive before start()")
-        ray, say = self._ray, progress or (lambda _msg: None)
+        say = progress or (lambda _msg: None)
         n, todo = len(cfg.scenarios), len(indices)
         size = self.chunk or chunk_size(todo, self.workers)
         queue = deque(indices[j : j + size] for j in range(0, todo, size))
         context = key_context(refine=cfg.refine, stand=stand)
         pid_dir = None if self.pid_dir is None else str(self.pid_dir)
-        pending: dict[Any, list[int]] = {}
         done = {"spring": 0, "refined": 0}
         per_line = n <= LINE_LIMIT
         t0 = time.perf_counter()
@@ -322,11 +405,10 @@ class RayExecutor:
             f"{len(queue)} chunk(s) of up to {size}")  # fmt: skip
         bar = Progress(todo, say, tty=tty)
 
-        def submit(chunk: list[int]) -> None:
+        def submit(chunk: list[int]) -> Any:
             items = [(i, cfg.scenarios[i], cfg.labels[i]) for i in chunk]
-            ref = self._task.remote(items, refine=cfg.refine, spool=spool, context=context,
-                                    pid_dir=pid_dir, stand=stand)  # fmt: skip
-            pending[ref] = chunk
+            return self._task.remote(items, refine=cfg.refine, spool=spool, context=context,
+                                     pid_dir=pid_dir, stand=stand)  # fmt: skip
 
         def deliver(i: int, o: ScenarioOutcome, *, has_logs: bool) -> None:
             for stage in ("spring", "refined") if cfg.refine else ("spring",):
@@ -339,47 +421,75 @@ class RayExecutor:
             if not per_line:
                 bar.step()
 
-        try:
-            while queue or pending:
-                while queue and len(pending) < 2 * self.workers:
-                    submit(queue.popleft())
-                ready, _ = ray.wait(list(pending), num_returns=1, timeout=WAIT_S)
-                for ref in ready:
-                    chunk = pending.pop(ref)
-                    try:
-                        got = ray.get(ref)
-                    except ray.exceptions.RayTaskError as e:  # raised by run_chunk's code
-                        cause = e.cause
-                        if isinstance(cause, AspringError):
-                            raise AspringError(str(cause)) from None
-                        raise RuntimeError(f"a Ray task failed: {type(cause).__name__}: "
-                                           f"{cause}") from None  # fmt: skip
-                    except ray.exceptions.RayError as e:
-                        if not self._died(e):
-                            first = str(e).strip().splitlines()[0] if str(e).strip() else ""
-                            raise AspringError(f"Ray: {type(e).__name__}: {clip(first, 300)}"
-                                               ) from None  # fmt: skip
-                        if len(chunk) > 1:  # find the scenario that kills its worker
-                            say(f"a Ray worker died twice on a chunk of {len(chunk)} "
-                                "scenarios: running them one by one")  # fmt: skip
-                            queue.extendleft([i] for i in reversed(chunk))
-                            continue
-                        (i,) = chunk
-                        first = str(e).strip().splitlines()[0] if str(e).strip() else ""
-                        reason = f"its Ray worker died twice ({type(e).__name__}: {first})"
-                        reason = clip(reason, 300)
-                        deliver(i, died_outcome(cfg.scenarios[i], cfg.labels[i], reason),
-                                has_logs=False)  # fmt: skip
-                        continue
-                    for i, o in got:
-                        deliver(i, o, has_logs=True)
-        except BaseException:
-            for ref in pending:  # stop the chunks in flight (kills their workers)
-                try:
-                    ray.cancel(ref, force=True)
-                except Exception:  # noqa: BLE001 - already finished or gone
-                    pass
-            raise
+        def on_ok(chunk: list[int], got: list[tuple[int, ScenarioOutcome]]) -> None:
+            for i, o in got:
+                deliver(i, o, has_logs=True)
+
+        def on_died(chunk: list[int], e: Exception) -> None:
+            if len(chunk) > 1:  # find the scenario that kills its worker
+                say(f"a Ray worker died twice on a chunk of {len(chunk)} scenarios: "
+                    "running them one by one")  # fmt: skip
+                queue.extendleft([i] for i in reversed(chunk))
+                return
+            (i,) = chunk
+            deliver(i, died_outcome(cfg.scenarios[i], cfg.labels[i], _died_reason(e)),
+                    has_logs=False)  # fmt: skip
+
+        self._pump(queue, submit, on_ok, on_died)
         wall = time.perf_counter() - t0
         say(f"done: {todo} scenarios in {wall:.2f} s")
         return wall
+
+    def landscapes(
+        self, cfg: SweepConfig, todo: list[tuple[int, list[int]]],
+        springs: list[tuple[float, float]], on_points: Callable[[int, list[dict]], None], *,
+        stand: StandParams | None = None,
+    ) -> float:  # fmt: skip
+        """The landscape stage on Ray: for each ``(i, js)`` of ``todo``, the springs
+        ``springs[j]`` (j in ``js``) on ``cfg.scenarios[i]``, in tasks of up to ``chunk``
+        springs (default ``chunk_size`` of all the points). ``on_points(i, points)`` runs
+        here once all of scenario i's points are back, in ``js`` order, so the driver
+        stores each scenario in one transaction, as the local stage does. A task whose
+        worker died twice is split into single springs; a spring whose own task died twice
+        gets a "failed" point. Returns the wall time, s."""
+        if self._springs_task is None:
+            raise RuntimeError("RayExecutor.landscapes before start()")
+        total = sum(len(js) for _, js in todo)
+        size = self.chunk or chunk_size(total, self.workers)
+        queue = deque((i, js[c : c + size]) for i, js in todo for c in range(0, len(js), size))
+        context = key_context(refine=cfg.refine, stand=stand)
+        pid_dir = None if self.pid_dir is None else str(self.pid_dir)
+        want = dict(todo)
+        got: dict[int, dict[int, dict]] = {i: {} for i in want}
+        t0 = time.perf_counter()
+
+        def submit(item: tuple[int, list[int]]) -> Any:
+            i, js = item
+            return self._springs_task.remote(i, cfg.scenarios[i], [springs[j] for j in js],
+                                             refine=cfg.refine, context=context,
+                                             pid_dir=pid_dir, stand=stand)  # fmt: skip
+
+        def on_ok(item: tuple[int, list[int]], points: list[dict]) -> None:
+            i, js = item
+            got[i].update(zip(js, points, strict=True))
+            if len(got[i]) == len(want[i]):
+                on_points(i, [got[i][j] for j in want[i]])
+
+        def on_died(item: tuple[int, list[int]], e: Exception) -> None:
+            i, js = item
+            if len(js) > 1:  # find the spring that kills its worker
+                queue.extendleft((i, [j]) for j in reversed(js))
+                return
+            on_ok(item, [died_point(*springs[js[0]], _died_reason(e))])
+
+        self._pump(queue, submit, on_ok, on_died)
+        return time.perf_counter() - t0
+
+
+def _first_line(e: Exception) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else ""
+
+
+def _died_reason(e: Exception) -> str:
+    return clip(f"its Ray worker died twice ({type(e).__name__}: {_first_line(e)})", 300)

@@ -435,14 +435,24 @@ class Executor(Protocol):
     ``cfg.scenarios[i]``, ``i`` in ``indices``, each through ``run_scenarios``; then
     ``finish(i, outcome)`` and ``on_outcome(i, outcome)`` in the calling thread, in
     completion order. Outcomes whose logs ``spooled(spool, outcome)`` does not keep may
-    come back without them. ``stand``: the stand description every model gets (None:
-    the built-in stand). Returns the wall time, s."""
+    come back without them. ``landscapes``: the landscape stage's spring runs (see
+    ``landscapes``), ``on_points(i, points)`` in the calling thread once scenario i's
+    are all done. ``stand``: the stand description every model gets (None: the built-in
+    stand). Each returns the wall time, s."""
+
+    workers: int  # tasks running at once
 
     def drive(
         self, cfg: SweepConfig, indices: list[int],
         on_outcome: Callable[[int, ScenarioOutcome], None], *,
         progress: Callable[[str], None] | None, tty: bool,
         finish: Callable[[int, ScenarioOutcome], None] | None, spool: str,
+        stand: StandParams | None,
+    ) -> float: ...  # fmt: skip
+
+    def landscapes(
+        self, cfg: SweepConfig, todo: list[tuple[int, list[int]]],
+        springs: list[tuple[float, float]], on_points: Callable[[int, list[dict]], None], *,
         stand: StandParams | None,
     ) -> float: ...  # fmt: skip
 
@@ -581,8 +591,8 @@ def run_stored(
                      stand=stand)  # fmt: skip
     if ptodo:
         wall += landscapes(cfg, ptodo, springs, {i: pkeys[keys[i]] for i, _ in ptodo}, store,
-                           progress=progress, nthread=nthread, tty=tty,
-                           stand=stand)  # fmt: skip
+                           progress=progress, nthread=nthread, tty=tty, stand=stand,
+                           executor=executor)  # fmt: skip
     got = store.get_many(first)
     rows = []
     for label, k in zip(cfg.labels, keys, strict=True):
@@ -616,28 +626,30 @@ def landscapes(
     nthread: int | None = None,
     tty: bool = False,
     stand: StandParams | None = None,
+    executor: Executor | None = None,
 ) -> float:
     """The landscape stage of a stored sweep: for each ``(i, js)`` of ``todo``, the
     springs ``springs[j]`` (j in ``js``) on scenario ``cfg.scenarios[i]``
-    (``landscape.run_springs``, on ``nthread`` stands at once), each scenario's points
-    stored in one transaction under ``pkeys[i][j]`` as soon as they are done. Rows hold
-    ``LANDSCAPE_COLUMNS`` less ``label``. ``stand``: the stand description every model
-    gets (None: the built-in stand). Returns the wall time, s."""
+    (``landscape.run_springs``, on ``nthread`` stands at once; with ``executor``, its
+    ``landscapes`` runs them, e.g. on Ray), each scenario's points stored in one
+    transaction under ``pkeys[i][j]`` as soon as they are done, by this thread only.
+    Rows hold ``LANDSCAPE_COLUMNS`` less ``label``. ``stand``: the stand description
+    every model gets (None: the built-in stand). Returns the wall time, s."""
     from adaptive_spring.landscape import run_springs
     from adaptive_spring.model import Stand
 
     say = progress or (lambda _msg: None)
     total = sum(len(js) for _, js in todo)
-    workers = max(1, min((os.cpu_count() or 1) if not nthread else nthread, total))
-    stands = [Stand(params=stand) for _ in range(workers)]
+    js_of = dict(todo)
     bar = Progress(total, say, tty=tty)
     per_line = len(cfg.scenarios) <= LINE_LIMIT
+    n_done = 0
     t0 = time.perf_counter()
-    say(f"landscapes {cfg.name}: {total} spring run(s) over {len(todo)} scenario(s) "
-        f"on {workers} thread(s)")  # fmt: skip
-    for n_done, (i, js) in enumerate(todo, 1):
-        points = run_springs(cfg.scenarios[i], [springs[j] for j in js], stands=stands)
-        store.put_points({pkeys[i][j]: p for j, p in zip(js, points, strict=True)})
+
+    def keep(i: int, points: list[dict]) -> None:
+        nonlocal n_done
+        n_done += 1
+        store.put_points({pkeys[i][j]: p for j, p in zip(js_of[i], points, strict=True)})
         if per_line:
             ok = [p for p in points if p["status"] == "ok"]
             best = min(ok, key=lambda p: p["E"]) if ok else None
@@ -647,4 +659,16 @@ def landscapes(
                 f"{low} {time.perf_counter() - t0:.1f} s")  # fmt: skip
         else:
             bar.step(len(points))
+
+    if executor is not None:
+        say(f"landscapes {cfg.name}: {total} spring run(s) over {len(todo)} scenario(s) "
+            f"on {executor.workers} Ray worker(s)")  # fmt: skip
+        executor.landscapes(cfg, todo, springs, keep, stand=stand)
+        return time.perf_counter() - t0
+    workers = max(1, min((os.cpu_count() or 1) if not nthread else nthread, total))
+    stands = [Stand(params=stand) for _ in range(workers)]
+    say(f"landscapes {cfg.name}: {total} spring run(s) over {len(todo)} scenario(s) "
+        f"on {workers} thread(s)")  # fmt: skip
+    for i, js in todo:
+        keep(i, run_springs(cfg.scenarios[i], [springs[j] for j in js], stands=stands))
     return time.perf_counter() - t0

@@ -334,3 +334,58 @@ def test_a_worker_with_other_versions_refuses_its_chunk(tmp_path):
     ((i, o),) = run_chunk(chunk, refine=cfg.refine, spool="none",
                           context=key_context(refine=cfg.refine))  # fmt: skip
     assert i == 0 and o.status == "ok" and o.baseline.log == {} and o.row["k"] > 0
+
+
+# -- the landscape stage -------------------------------------------------------------------
+LANDSCAPE = ("name: l\nbase: {duration: 2.0, warmup_min: 1.0}\ngrid: {m: [3, 5]}\n"
+             "springs: {k: [4.0, 8.0, 12.0], alpha0: [-2.5, -2.3]}\n")  # fmt: skip
+
+
+def test_ray_runs_the_spring_grid_on_its_workers(cluster, tmp_path):
+    """The landscape stage's spring runs go to Ray tasks (the pid files name the workers'
+    processes, not this one), each scenario's points are stored by the driver, and they
+    equal the local executor's bit for bit."""
+    cfg = load_config(write(tmp_path, LANDSCAPE))
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    with RayExecutor(address=cluster, chunk=4, pid_dir=pids) as ex:
+        got = run_stored(cfg, Store(tmp_path / "ray"), executor=ex, nthread=ex.workers)
+    local = run_stored(cfg, Store(tmp_path / "local"))
+    assert got.points_computed == 12 and len(got.points) == 12
+    assert got.points == local.points
+    tasks = [f for f in pid_files(pids).values() if "springs" in f]
+    assert sorted(len(f["springs"]) for f in tasks) == [2, 2, 4, 4]  # 6 springs in chunks of 4
+    assert {i for f in tasks for i in f["indices"]} == {0, 1}
+    assert all(f["pid"] != os.getpid() for f in tasks)
+    # a re-run finds every point stored
+    with RayExecutor(address=cluster) as ex:
+        again = run_stored(cfg, Store(tmp_path / "ray"), executor=ex, nthread=ex.workers)
+    assert (again.points_computed, again.points_reused) == (0, 12)
+
+
+def test_a_worker_killed_mid_landscape_is_retried_and_the_points_complete(cluster, tmp_path):
+    # tasks that take about a second: a fine timestep, so the kill lands while one runs
+    text = LANDSCAPE.replace("{duration: 2.0, warmup_min: 1.0}",
+                             "{duration: 4.0, warmup_min: 1.0, timestep: 0.0001}")
+    cfg_path = write(tmp_path, text)
+    cfg = load_config(cfg_path)
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    with RayExecutor(address=cluster, chunk=3, pid_dir=pids) as ex:
+        with ThreadPoolExecutor(1) as pool:
+            fut = pool.submit(run_stored, cfg, Store(tmp_path / "ray"), executor=ex,
+                              nthread=ex.workers)  # fmt: skip
+            deadline = time.monotonic() + WAIT_S
+            while not (files := {p: f for p, f in pid_files(pids).items() if "springs" in f}):
+                assert not fut.done(), fut.result()
+                assert time.monotonic() < deadline, "no landscape task started"
+                time.sleep(0.01)
+            (first, victim), *_ = files.items()
+            os.kill(victim["pid"], signal.SIGKILL)
+            done = fut.result(timeout=WAIT_S)
+    assert [p["status"] for p in done.points] == ["ok"] * 12
+    again = [f for p, f in pid_files(pids).items()
+             if p != first and f.get("springs") == victim["springs"]
+             and f["indices"] == victim["indices"]]  # fmt: skip
+    assert again and all(f["pid"] != victim["pid"] for f in again), pid_files(pids)
+    assert done.points == run_stored(cfg, Store(tmp_path / "local")).points
