@@ -149,23 +149,30 @@ def test_ray_workers_run_the_given_stand(cluster, tmp_path):
 
 
 # -- faults ------------------------------------------------------------------------------
+def kill_the_first_task(cluster, cfg, out: Path, pids: Path, *, chunk: int, which):
+    """Run ``cfg``'s stored sweep on the cluster, SIGKILL the worker of the first task
+    whose pid file satisfies ``which`` as soon as it starts, and wait for the sweep:
+    (its StoredSweep, the pid file's path, its contents)."""
+    pids.mkdir()
+    with RayExecutor(address=cluster, chunk=chunk, pid_dir=pids) as ex:
+        with ThreadPoolExecutor(1) as pool:
+            fut = pool.submit(run_stored, cfg, Store(out), executor=ex, nthread=ex.workers)
+            deadline = time.monotonic() + WAIT_S
+            while not (files := {p: f for p, f in pid_files(pids).items() if which(f)}):
+                assert not fut.done(), fut.result()
+                assert time.monotonic() < deadline, "no such task started"
+                time.sleep(0.01)
+            (first, victim), *_ = files.items()
+            os.kill(victim["pid"], signal.SIGKILL)
+            return fut.result(timeout=WAIT_S), first, victim
+
+
 def test_a_worker_killed_mid_chunk_is_retried_and_the_table_completes(cluster, tmp_path):
     cfg_path = write(tmp_path, SLOW)
     cfg = load_config(cfg_path)
     pids = tmp_path / "pids"
-    pids.mkdir()
-    with RayExecutor(address=cluster, chunk=2, pid_dir=pids) as ex:
-        with ThreadPoolExecutor(1) as pool:
-            fut = pool.submit(run_stored, cfg, Store(tmp_path / "ray"), executor=ex,
-                              nthread=ex.workers)  # fmt: skip
-            deadline = time.monotonic() + WAIT_S
-            while not (files := pid_files(pids)):  # wait for a chunk to start
-                assert not fut.done(), fut.result()
-                assert time.monotonic() < deadline, "no chunk started"
-                time.sleep(0.01)
-            (first, victim), *_ = files.items()
-            os.kill(victim["pid"], signal.SIGKILL)
-            done = fut.result(timeout=WAIT_S)
+    done, first, victim = kill_the_first_task(cluster, cfg, tmp_path / "ray", pids, chunk=2,
+                                              which=lambda f: True)  # fmt: skip
     assert done.computed == 4
     assert [r["status"] for r in done.rows] == ["ok"] * 4
     # the killed chunk ran again, in another worker process
@@ -370,19 +377,8 @@ def test_a_worker_killed_mid_landscape_is_retried_and_the_points_complete(cluste
     cfg_path = write(tmp_path, text)
     cfg = load_config(cfg_path)
     pids = tmp_path / "pids"
-    pids.mkdir()
-    with RayExecutor(address=cluster, chunk=3, pid_dir=pids) as ex:
-        with ThreadPoolExecutor(1) as pool:
-            fut = pool.submit(run_stored, cfg, Store(tmp_path / "ray"), executor=ex,
-                              nthread=ex.workers)  # fmt: skip
-            deadline = time.monotonic() + WAIT_S
-            while not (files := {p: f for p, f in pid_files(pids).items() if "springs" in f}):
-                assert not fut.done(), fut.result()
-                assert time.monotonic() < deadline, "no landscape task started"
-                time.sleep(0.01)
-            (first, victim), *_ = files.items()
-            os.kill(victim["pid"], signal.SIGKILL)
-            done = fut.result(timeout=WAIT_S)
+    done, first, victim = kill_the_first_task(cluster, cfg, tmp_path / "ray", pids, chunk=3,
+                                              which=lambda f: "springs" in f)  # fmt: skip
     assert [p["status"] for p in done.points] == ["ok"] * 12
     again = [f for p, f in pid_files(pids).items()
              if p != first and f.get("springs") == victim["springs"]
