@@ -661,14 +661,16 @@ def landscapes(
             bar.step(len(points))
 
     if executor is not None:
-        say(f"landscapes {cfg.name}: {total} spring run(s) over {len(todo)} scenario(s) "
-            f"on {executor.workers} Ray worker(s)")  # fmt: skip
-        executor.landscapes(cfg, todo, springs, keep, stand=stand)
-        return time.perf_counter() - t0
-    workers = max(1, min((os.cpu_count() or 1) if not nthread else nthread, total))
-    stands = [Stand(params=stand) for _ in range(workers)]
+        where = f"{executor.workers} Ray worker(s)"
+    else:
+        workers = max(1, min((os.cpu_count() or 1) if not nthread else nthread, total))
+        stands = [Stand(params=stand) for _ in range(workers)]
+        where = f"{workers} thread(s)"
     say(f"landscapes {cfg.name}: {total} spring run(s) over {len(todo)} scenario(s) "
-        f"on {workers} thread(s)")  # fmt: skip
-    for i, js in todo:
-        keep(i, run_springs(cfg.scenarios[i], [springs[j] for j in js], stands=stands))
+        f"on {where}")  # fmt: skip
+    if executor is not None:
+        executor.landscapes(cfg, todo, springs, keep, stand=stand)
+    else:
+        for i, js in todo:
+            keep(i, run_springs(cfg.scenarios[i], [springs[j] for j in js], stands=stands))
     return time.perf_counter() - t0
