@@ -49,8 +49,9 @@ slice; it cancels the chunks in flight (``ray.cancel(force=True)`` kills their w
 and re-raises, and ``close`` shuts the local instance down.
 
 Diagnostics: with ``pid_dir``, each task first writes ``<pid_dir>/<pid>-<n>.json``
-(``{"pid": ..., "indices": [...]}``, atomically) on its worker's machine; the fault
-tests use it to find and kill a worker in mid-chunk.
+(``{"pid": ..., "indices": [...]}``, a landscape task also ``"springs": [[k, alpha0],
+...]``, atomically) on its worker's machine; the fault tests use it to find and kill a
+worker in mid-task.
 """
 
 from __future__ import annotations
@@ -150,10 +151,7 @@ def run_chunk(
     description every model gets (None: the built-in stand)."""
     _task_start(pid_dir, {"indices": [i for i, _, _ in chunk]})
     _same_context(context, refine=refine, stand=stand)
-    stands = _STANDS.setdefault(stand, [])
-    while len(stands) < len(chunk):
-        stands.append(Stand(params=stand))
-    outs = run_scenarios(stands[: len(chunk)], [sc for _, sc, _ in chunk],
+    outs = run_scenarios(_stands(stand, len(chunk)), [sc for _, sc, _ in chunk],
                          [label for _, _, label in chunk], refine=refine)  # fmt: skip
     for o in outs:
         if not spooled(spool, o):  # only what the driver will write travels back
@@ -174,10 +172,15 @@ def run_springs_chunk(
 
     _task_start(pid_dir, {"indices": [index], "springs": [list(sp) for sp in springs]})
     _same_context(context, refine=refine, stand=stand)
+    return run_springs(scenario, springs, stands=_stands(stand, 1))
+
+
+def _stands(stand: StandParams | None, n: int) -> list[Stand]:
+    """``n`` compiled models of ``stand`` from this worker process's cache (``_STANDS``)."""
     stands = _STANDS.setdefault(stand, [])
-    if not stands:
+    while len(stands) < n:
         stands.append(Stand(params=stand))
-    return run_springs(scenario, springs, stands=stands[:1])
+    return stands[:n]
 
 
 def _task_start(pid_dir: str | None, what: dict) -> None:
@@ -250,7 +253,7 @@ class _Keeper:
                                f"(Ray's messages: {log})")  # fmt: skip
         if self._error is not None:
             e = self._error
-            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            first = _first_line(e) or type(e).__name__
             raise AspringError(f"{what}: {clip(first, 300)} (Ray's messages: {log})") from None
         os.unlink(log)
 
@@ -265,8 +268,8 @@ class RayExecutor:
     ``address``: join that cluster (``HOST:PORT`` or ``auto``); None: start a local
     instance. ``workers``: the local instance's CPUs, or the chunks running at once on a
     joined cluster (default: the cores, or the cluster's CPUs). ``chunk``: scenarios per
-    chunk (default ``chunk_size``). ``pid_dir``: see the module docstring.
-    Use as a context manager (``start`` / ``close``)."""
+    chunk, and springs per landscape task (default ``chunk_size``). ``pid_dir``: see the
+    module docstring. Use as a context manager (``start`` / ``close``)."""
 
     def __init__(
         self, *, address: str | None = None, workers: int | None = None,
