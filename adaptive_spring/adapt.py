@@ -239,6 +239,18 @@ class TimelineStepper(Stepper):
     def __init__(self, stand: Stand, timeline: Timeline, *, k: float = 0.0, ref: float = 0.0):
         super().__init__(stand, timeline.first, k=k, ref=ref)
         self.timeline = timeline
+        rate = self.scenario.control_rate
+        self._phase_ticks = [(self.n_warm + round(p.start * rate), p.scenario.peak_speed)
+                             for p in timeline.phases]  # fmt: skip
+
+    def peak_speed(self, i: int) -> float:
+        """The peak base speed of the phase that tick ``i`` is in (m/s); the phase starts
+        at the tick ``run_policy`` switches it at."""
+        speed = self._phase_ticks[0][1]
+        for start, v in self._phase_ticks[1:]:
+            if i >= start:
+                speed = v
+        return speed
 
     def _refs(self, i: int) -> tuple[float, float, np.ndarray]:
         b = i - i % self.BLOCK
@@ -396,6 +408,7 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
         policy.goal_k, policy.goal_alpha0 = seeker.setpoint(abar=0.0)
     cyc_sum, cyc_a, cyc_n, last_cyc = 0.0, 0.0, 0, (0, 0)
     row = np.empty(len(LOG_COLUMNS))
+    speed = tl.first.peak_speed  # the current phase's, for the sensor
     with _capture_warnings() as warnings:
         stepper = TimelineStepper(stand, tl, k=k, ref=a0)
         stepper.advance(stepper.n_warm)
@@ -405,6 +418,7 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
             e_adj = 0.0
             if i in starts:
                 p = tl.phases[starts[i]]
+                speed = p.scenario.peak_speed
                 set_mass_keep_state(stand, p.scenario.m)
                 if name == "oracle":
                     t = plan.targets[p.index]
@@ -419,7 +433,7 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
                     estimator = est_lib.SpringEstimator(config=est_cfg)
             stepper.tick(row, raw=True)
             alpha, tau = float(row[_ALPHA]), float(row[_TAU])
-            tau_sensed = float(sensor.sensed(tau))
+            tau_sensed = float(sensor.sensed(tau, peak_speed=speed))
             if warnings.count or not (math.isfinite(alpha) and math.isfinite(tau)):
                 raise SimulationError(f"adapt {tl.name}, policy {name}: the simulation diverged "
                                       f"at t = {i * dt:.2f} s {warnings.first}".rstrip())

@@ -26,9 +26,9 @@ values when none was applied) also sets, per run:
 - the sampling instant: ``before`` takes sample ``i`` from the last physics step before
   the update at ``t_i`` (one step earlier, with the previous reference), still stamped
   ``t_i`` (so sample 0 is the warm-up's last physics step);
-- the torque sensor: the logged ``tau_motor`` is ``torque_scale*tau + torque_offset``,
-  tau the actuator's true torque; ``E`` and ``P`` are computed from the true torque at
-  the sample instants.
+- the torque sensor: the logged ``tau_motor`` is ``torque_scale*tau + torque_offset +
+  torque_offset_speed*scenario.peak_speed``, tau the actuator's true torque; ``E`` and
+  ``P`` are computed from the true torque at the sample instants.
 
 Torque sign: positive in the joint's positive direction. Knee angle ``alpha``: the
 authors' convention, 0 at a knee bend of 2.73 rad, negative extends the leg. The knee
@@ -185,7 +185,10 @@ def conventions(s: Scenario, *, stand: StandParams | None = None) -> dict:
     f = facts()
     kp, kv = (f.kp, f.kv) if stand is None else (stand.kp, stand.kv)
     sample = "after" if stand is None else stand.sample
-    offset, scale = (0.0, 1.0) if stand is None else (stand.torque_offset, stand.torque_scale)
+    offset, scale, per_speed = (0.0, 1.0, 0.0)  # the built-in sensor: exact
+    if stand is not None:
+        offset, scale = stand.torque_offset, stand.torque_scale
+        per_speed = stand.torque_offset_speed
     return {
         "units": "SI (m, kg, s, N*m), angles in rad",
         "torque_sign": "positive in the joint's positive direction; tau_motor is the knee actuator",
@@ -205,8 +208,9 @@ def conventions(s: Scenario, *, stand: StandParams | None = None) -> dict:
         "sample_instant": "right after each reference update" if sample == "after" else
         "one physics step before each reference update (the previous reference), "
         "stamped with the update's time",
-        "torque_sensor": f"logged tau_motor = {scale:g}*tau + {offset:g} N*m, tau the "
-        "knee actuator's true torque; E and P use the true torque",
+        "torque_sensor": f"logged tau_motor = {scale:g}*tau + {offset:g} N*m"
+        + (f" + {per_speed:g} N*m/(m/s) * 2*pi*A/T" if per_speed else "")
+        + ", tau the knee actuator's true torque; E and P use the true torque",
         "scenario_units": s.schema.units(),
     }
 
@@ -376,6 +380,10 @@ class Stepper:
         j = i - b
         return self._h[j], self._alpha[j], self._ctrl[j]
 
+    def peak_speed(self, i: int) -> float:
+        """The peak base speed of the task at tick ``i`` (m/s), for the torque sensor."""
+        return self.scenario.peak_speed
+
     def advance(self, n: int) -> None:
         """Step n ticks without sampling (warm-up)."""
         m, d = self.stand.model, self.stand.data
@@ -409,7 +417,8 @@ class Stepper:
         log_rows(st, d.sensordata[None], t=self.time, h_ref=h_ref, alpha_ref=alpha_ref,
                  out=row[None], adr=self._adr)  # fmt: skip
         if not raw and not params.sensor_is_identity:
-            row[_COL["tau_motor"]] = params.sensed(row[_COL["tau_motor"]])
+            row[_COL["tau_motor"]] = params.sensed(row[_COL["tau_motor"]],
+                                                   peak_speed=self.peak_speed(self.tick_index))
         d.ctrl[:] = ctrl
         mujoco.mj_step(m, d, self.scenario.steps_per_tick)
         self.tick_index += 1
@@ -597,7 +606,8 @@ def _result(
         result.status, result.reason = "failed", reason
     sensor = stand.stand
     if not sensor.sensor_is_identity:
-        log["tau_motor"] = np.asarray(sensor.sensed(log["tau_motor"]))
+        log["tau_motor"] = np.asarray(sensor.sensed(log["tau_motor"],
+                                                    peak_speed=scenario.peak_speed))
     return result
 
 

@@ -195,6 +195,11 @@ class _ScenarioBase:
         return max(1, math.ceil(self.warmup_min / self.T - 1e-9)) * self.T
 
     @property
+    def peak_speed(self) -> float:
+        """The base's peak speed 2*pi*A/T of the task h(t) = h0 + A*sin(2*pi*t/T), m/s."""
+        return 2.0 * math.pi * self.A / self.T
+
+    @property
     def n_cycles(self) -> int:
         """Whole periods in the logged duration."""
         return int(math.floor(self.duration / self.T + 1e-9))

@@ -52,10 +52,15 @@ needs a recompile):
 - ``control_rate``: the stand controller's reference update and sampling rate, Hz.
   Unset (the default) keeps the scenario's ``control_rate``; set, it replaces it for
   every run on this stand (``experiment.stand_scenario``).
-- ``torque_offset``, ``torque_scale``: the knee torque sensor. The logged ``tau_motor``
-  (what a fit, the estimator and the bench telemetry see) is
-  ``torque_scale*tau + torque_offset``, tau being the actuator's true torque; energies
-  (``E``, ``P``) are computed from the true torque.
+- ``torque_offset``, ``torque_scale``, ``torque_offset_speed``: the knee torque sensor.
+  The logged ``tau_motor`` (what a fit, the estimator and the bench telemetry see) is
+  ``torque_scale*tau + torque_offset + torque_offset_speed*v``, tau being the actuator's
+  true torque and ``v = 2*pi*A/T`` the peak base speed of the task being run
+  (``Scenario.peak_speed``; in an ``adapt`` timeline, the current phase's task). Energies
+  (``E``, ``P``) are computed from the true torque. ``torque_offset_speed`` is empirical,
+  not a sensor property: the authors' Gazebo logs' mean knee torque falls in proportion to
+  the task's speed, which no physical parameter here reproduces (docs/calibrate.md); it
+  lets a calibration carry that law, and a prediction say how far it extrapolates.
 - ``sample``: the instant of each logged sample relative to the reference update at
   ``t_i = i/control_rate``. ``after`` (today's twin): the sensors of the first physics
   step after the update, with the new reference. ``before`` (the authors' Gazebo
@@ -229,6 +234,9 @@ FIELDS: tuple[StandField, ...] = (
                _const(0.0), -100.0, 100.0),
     StandField("torque_scale", "1", "knee torque sensor scale: logged = scale*tau + offset",
                _const(1.0), 0.1, 10.0),
+    StandField("torque_offset_speed", "N*m/(m/s)", "knee torque offset per m/s of the task's peak "
+               "base speed v = 2*pi*A/T (empirical): logged = scale*tau + offset + this*v",
+               _const(0.0), -100.0, 100.0),
     StandField("sample", "", "sampling instant: after or just before each reference update",
                _const("after"), choices=SAMPLE_INSTANTS),
 )  # fmt: skip
@@ -266,6 +274,7 @@ class StandParams:
     control_rate: float | None
     torque_offset: float
     torque_scale: float
+    torque_offset_speed: float
     sample: str
 
     def __post_init__(self) -> None:
@@ -293,13 +302,16 @@ class StandParams:
 
     @property
     def sensor_is_identity(self) -> bool:
-        return self.torque_offset == 0.0 and self.torque_scale == 1.0
+        return (self.torque_offset == 0.0 and self.torque_scale == 1.0
+                and self.torque_offset_speed == 0.0)  # fmt: skip
 
-    def sensed(self, tau: np.ndarray | float) -> np.ndarray | float:
-        """The torque sensor's reading of the true torque tau (N*m)."""
+    def sensed(self, tau: np.ndarray | float, *, peak_speed: float) -> np.ndarray | float:
+        """The torque sensor's reading of the true torque tau (N*m) while the stand runs a
+        task of peak base speed ``peak_speed`` (m/s, ``Scenario.peak_speed``)."""
         if self.sensor_is_identity:
             return tau
-        return self.torque_scale * tau + self.torque_offset
+        return (self.torque_scale * tau + self.torque_offset
+                + self.torque_offset_speed * peak_speed)  # fmt: skip
 
 
 assert tuple(f.name for f in fields(StandParams)) == tuple(BY_NAME), "FIELDS and StandParams differ"

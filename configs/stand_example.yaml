@@ -39,10 +39,11 @@
 # kv: 1.0                   # N*m*s/rad: PD derivative gain of the three joints; [0, 1000]
 # control_rate: null        # Hz: controller's reference update and sampling rate (unset: the scenario's control_rate); [1, 10000]
 
-# -- the knee torque sensor: the logged torque is scale*tau + offset, tau the true
-#    torque; energies use the true torque
+# -- the knee torque sensor: the logged torque is scale*tau + offset
+#    + offset_speed*2*pi*A/T, tau the true torque; energies use the true torque
 # torque_offset: 0.0        # N*m: knee torque sensor offset: logged = scale*tau + offset; [-100, 100]
 # torque_scale: 1.0         # 1: knee torque sensor scale: logged = scale*tau + offset; [0.1, 10]
+# torque_offset_speed: 0.0  # N*m/(m/s): offset per m/s of the task's peak base speed 2*pi*A/T (empirical, docs/calibrate.md); [-100, 100]
 
 # -- sampling instant: after = right after each reference update (the built-in twin);
 #    before = one physics step before it, with the previous reference (the authors'

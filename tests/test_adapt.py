@@ -292,3 +292,57 @@ def test_a_cancelled_policy_stops_at_once():
     cancel.set()
     with pytest.raises(Interrupted):
         run_policy("adaptive", tl, Plan(7.08, -2.45, (t,), 7.08, -2.45), cancel=cancel)
+
+
+def test_the_estimator_sees_the_speed_offset_of_the_task_being_run():
+    """torque_offset_speed reaches the adaptive policy's estimator with the running
+    task's peak speed: on a one-task timeline it acts as torque_offset = c*2*pi*A/T,
+    bit for bit, and it moves the commands (the sensor is not ignored)."""
+    import dataclasses
+
+    from adaptive_spring.adapt import Plan, run_policy
+    from adaptive_spring.policy import Target
+    from adaptive_spring.stand_params import default_stand
+
+    tl = timeline({"duration": 12, **TASK})
+    t = Target(7.08, -2.45, False, -2.45, 0.0)
+    plan = Plan(7.08, -2.45, (t,), 7.08, -2.45)
+    c = 5.0
+    v = 2 * math.pi * TASK["A"] / TASK["T"]
+    base = default_stand()
+
+    def commands(**sensor: float) -> np.ndarray:
+        stand = Stand(params=dataclasses.replace(base, **sensor))
+        return run_policy("adaptive", tl, plan, stand=stand).alpha0
+
+    per_speed = commands(torque_offset_speed=c)
+    np.testing.assert_array_equal(per_speed, commands(torque_offset=c * v))
+    assert not np.array_equal(per_speed, commands())
+
+
+def test_a_timeline_stepper_senses_each_phase_with_its_own_speed():
+    """The bench's simulated stand on a schedule (TimelineStepper): the logged torque
+    carries torque_offset_speed times the peak speed of the phase each tick is in,
+    switching at the phase's first tick; the motion is the sensor-free one."""
+    import dataclasses
+
+    from adaptive_spring.adapt import TimelineStepper
+    from adaptive_spring.experiment import LOG_COLUMNS
+    from adaptive_spring.stand_params import default_stand
+
+    tl = timeline({"duration": 4, **TASK}, {"duration": 4, "T": 0.94, "A": 0.07})
+    c = 2.0
+    sensed = TimelineStepper(Stand(params=dataclasses.replace(default_stand(),
+                                                               torque_offset_speed=c)), tl)
+    exact = TimelineStepper(Stand(), tl)
+    for s in (sensed, exact):
+        s.advance(s.n_warm)
+    rows = np.array([[s.tick()[:] for s in (sensed, exact)] for _ in range(800)])
+    v = [p.scenario.peak_speed for p in tl.phases]
+    assert v[1] > 2 * v[0]
+    diff = rows[:, 0] - rows[:, 1]
+    j = list(LOG_COLUMNS).index("tau_motor")
+    np.testing.assert_allclose(diff[:400, j], c * v[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(diff[400:, j], c * v[1], rtol=0, atol=1e-9)
+    others = [i for i in range(rows.shape[2]) if i != j]
+    np.testing.assert_array_equal(rows[:, 0][:, others], rows[:, 1][:, others])

@@ -303,6 +303,34 @@ def test_tilt_config_and_its_stand_reproduce_the_logs_it_claims():
     assert pred["high"]["dk_rel"] > 0.05
 
 
+def test_speed_config_fits_the_logs_and_predicts_the_fastest_left_out():
+    """configs/calibrate_gazebo_speed.yaml (a torque offset proportional to the task's peak
+    speed, no constant one): its committed stand gives the figures docs/calibrate.md
+    quotes (P0 within 5 %, alpha0* within 0.1 rad, k* within 5 % but amp's known miss),
+    and calibrated on the three slower logs it predicts freq_high's k* and P0 within 10 %,
+    which the constant offset misses (P0 +12.8 %)."""
+    root = Path(__file__).resolve().parents[1] / "configs"
+    cfg = cal.load_calibration(root / "calibrate_gazebo_speed.yaml")
+    assert [u.name for u in cfg.unknowns] == ["thigh_mass", "kp", "torque_offset_speed"]
+    if not cfg.logs[0].path.exists():
+        pytest.skip("../shared/reference/gazebo-logs is not here")
+    stand = load_stand(root / "stand_gazebo_speed.yaml")
+    assert stand.torque_offset == 0.0 and stand.torque_offset_speed > 3.0
+    targets = [cal.read_target(c, bins=cfg.bins) for c in cfg.logs]
+    pred = {p["log"]: p for p in cal.predict(stand, targets)}
+    for name, p in pred.items():
+        assert abs(p["dP0_rel"]) < 0.05 and abs(p["dalpha0"]) < 0.1, name
+        assert abs(p["twin"]["mean_torque"] - p["log_fit"]["mean_torque"]) < 0.3, name
+    for name in ("baseline", "high", "freq_high"):
+        assert abs(pred[name]["dk_rel"]) < 0.05, name
+    assert -0.07 < pred["amp"]["dk_rel"] < -0.05
+    slow = [t for t in targets if t.case.name != "freq_high"]
+    res = cal.calibrate(cfg, nthread=2, targets=slow)
+    (p,) = cal.predict(res.stand, [targets[-1]])
+    assert p["log"] == "freq_high"
+    assert abs(p["dk_rel"]) < 0.10 and abs(p["dP0_rel"]) < 0.10, p
+
+
 def test_multi_start_runs_each_start_and_keeps_the_best(tmp_path, offset_log):
     """solver.starts: the config's start, then a seeded Latin hypercube (one point per
     stratum of each range); every start is reported, best first, and the result is the

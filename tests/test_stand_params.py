@@ -5,6 +5,7 @@ on a non-default stand, and a bad stand file is one line naming the parameter.""
 from __future__ import annotations
 
 import dataclasses
+import math
 import xml.etree.ElementTree as ET
 
 import mujoco
@@ -258,6 +259,28 @@ def test_the_sensor_scales_the_log_not_the_energy():
     np.testing.assert_array_equal(sensed.log["tau_motor"], 0.8 * true.log["tau_motor"] + 0.5)
     assert sensed.E == true.E and sensed.P == true.P
     np.testing.assert_array_equal(sensed.log["alpha"], true.log["alpha"])
+
+
+def test_the_speed_offset_adds_its_rate_times_the_tasks_peak_speed():
+    """torque_offset_speed: logged = scale*tau + offset + c*2*pi*A/T, per task; the motion
+    and the energy stay the true ones."""
+    fast = dataclasses.replace(SHORT, T=SHORT.T / 2, A=0.06)
+    true = run_batch([Job(Stand(params=odd()), s) for s in (SHORT, fast)])
+    p = odd(torque_offset=0.5, torque_scale=0.8, torque_offset_speed=3.0)
+    sensed = run_batch([Job(Stand(params=p), s) for s in (SHORT, fast)])
+    for s, t, r in zip((SHORT, fast), true, sensed, strict=True):
+        v = 2 * math.pi * s.A / s.T
+        assert s.peak_speed == pytest.approx(v, rel=1e-15)
+        np.testing.assert_allclose(r.log["tau_motor"], 0.8 * t.log["tau_motor"] + 0.5 + 3.0 * v,
+                                   rtol=0, atol=1e-12)  # fmt: skip
+        assert r.E == t.E and r.P == t.P
+        np.testing.assert_array_equal(r.log["alpha"], t.log["alpha"])
+    offsets = [float(np.mean(r.log["tau_motor"] - 0.8 * t.log["tau_motor"]))
+               for t, r in zip(true, sensed, strict=True)]  # fmt: skip
+    assert offsets[1] - offsets[0] == pytest.approx(3.0 * (fast.peak_speed - SHORT.peak_speed))
+    assert not odd(torque_offset_speed=3.0).sensor_is_identity
+    assert "3 N*m/(m/s) * 2*pi*A/T" in experiment.conventions(SHORT, stand=p)["torque_sensor"]
+    assert "m/s" not in experiment.conventions(SHORT, stand=odd())["torque_sensor"]
 
 
 def test_stand_gains_enter_the_feed_forward():
