@@ -3,9 +3,10 @@
 # base speed 2*pi*A/T (torque_offset_speed). That law is empirical: the offsets the logs
 # need on the calibrated stand grow in proportion to the speed, 4.5-4.8 N*m per m/s
 # (benchmarks/calibrate_offset_evidence.py), and no physical parameter here reproduces it
-# (docs/calibrate.md). The foot's friction is fixed at the sibling URDF's mu = 0.2: the
-# logs do not determine it (calibrate_gazebo.yaml reports it undetermined; free, it ends
-# on its bound). `aspring calibrate configs/calibrate_gazebo_speed.yaml`; its stand is
+# (docs/calibrate.md). The foot's friction is a prior, fixed at the sibling URDF's
+# mu = 0.2: the logs do not determine it (free, it ends on its bound 0.4; at 0 the cost is
+# lower and k* 9-14 % low), and k* depends on it (docs/calibrate.md).
+# `aspring calibrate configs/calibrate_gazebo_speed.yaml`; its stand is
 # configs/stand_gazebo_speed.yaml. Paths are relative to this file; SI units, rad.
 name: calibrate_gazebo_speed
 stand:
