@@ -37,6 +37,9 @@ no-spring logs and their scenarios (twin runs with each log's scenario, whole cy
 5. ``phase``: the log's mean torque cycle minus the twin's (calibrated, built-in thigh,
    no offset), N*m, averaged over each tenth of the cycle (phase 0: the base height
    rising through h0), with the twin's mean knee angle there, rad.
+6. ``hip_moment`` (``hip_moment`` below): a candidate for the speed-dependent load, the
+   hip's torque reacting on the slider's carriage, and a scratch slider friction loaded
+   by it.
 
 Prints one JSON object. Each stand takes four twin runs; about a minute on 2 cores.
 """
@@ -209,10 +212,63 @@ def main(argv: list[str] | None = None) -> int:
         phase[t.case.name] = {"log_minus_twin": [float(diff[i].mean()) for i in parts],
                               "twin_angle": [float(angle[i].mean()) for i in parts]}  # fmt: skip
     out["phase"] = phase
+    out["hip_moment"] = hip_moment(targets, calibrated, out["stands"]["calibrated, no offset"])
     out["creep"] = creep
     out["landing"] = landing
     print(json.dumps(out, indent=1))
     return 0
+
+
+def hip_moment(targets: list, params: object, twin: dict) -> dict:
+    """Part 6: per log, on the calibrated stand without offset (100 Hz ticks over its
+    whole cycles), ``abs_hip_sign_v``: the mean of |hip pitch torque| * sign(base
+    velocity), N*m, a rectified part that any Coulomb friction loaded by the hip's
+    torque would average to; ``need``: the offset the log needs (log minus twin mean
+    torque), with ``need_per_speed`` (over 2*pi*A/T) and ``need_per_abs_hip_sign_v``.
+    Then ``rail_friction``: the same stand with a slider friction loaded by the hip's
+    moment on the carriage, f = -c*|tau_hip|*tanh(v/2 mm/s), c = 5 N per N*m (a Python
+    ``mjcb_passive`` callback, so a scratch model, not a stand parameter): the log minus
+    twin mean torque with it."""
+    import math
+
+    import mujoco
+    import numpy as np
+
+    from adaptive_spring import experiment as ex
+    from adaptive_spring.model import Stand
+
+    out: dict = {}
+    for c in (0.0, 5.0):
+        for t in targets:
+            sc = t.case.scenario
+            st = Stand(params=params)
+            m, d = st.model, st.data
+            sl, hip = m.joint("slider").dofadr[0], m.actuator("hip_pitch").id
+
+            def passive(m, d, sl=sl, hip=hip, c=c):
+                d.qfrc_passive[sl] -= c * abs(d.actuator_force[hip]) * math.tanh(d.qvel[sl] / 2e-3)
+
+            mujoco.set_mjcb_passive(passive if c else None)
+            try:
+                stepper = ex.Stepper(st, sc)
+                stepper.advance(stepper.n_warm)
+                n = round(sc.n_cycles * sc.T * sc.control_rate)
+                rows = np.empty((n, 3))
+                for i in range(n):
+                    tau = stepper.tick(raw=True)[ex.COLUMN_INDEX["tau_motor"]]
+                    rows[i] = tau, d.actuator_force[hip], d.qvel[sl]
+            finally:
+                mujoco.set_mjcb_passive(None)
+            name = t.case.name
+            if not c:
+                rect = float(np.mean(np.abs(rows[:, 1]) * np.sign(rows[:, 2])))
+                need = twin[name]["log_minus_twin_mean"]
+                out[name] = {"abs_hip_sign_v": rect, "need": need,
+                             "need_per_speed": need / sc.peak_speed,
+                             "need_per_abs_hip_sign_v": need / rect}  # fmt: skip
+            else:
+                out[name]["rail_friction_log_minus_twin"] = t.mean_torque - float(rows[:, 0].mean())
+    return out
 
 
 if __name__ == "__main__":
