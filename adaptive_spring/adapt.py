@@ -408,7 +408,6 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
         policy.goal_k, policy.goal_alpha0 = seeker.setpoint(abar=0.0)
     cyc_sum, cyc_a, cyc_n, last_cyc = 0.0, 0.0, 0, (0, 0)
     row = np.empty(len(LOG_COLUMNS))
-    speed = tl.first.peak_speed  # the current phase's, for the sensor
     with _capture_warnings() as warnings:
         stepper = TimelineStepper(stand, tl, k=k, ref=a0)
         stepper.advance(stepper.n_warm)
@@ -418,7 +417,6 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
             e_adj = 0.0
             if i in starts:
                 p = tl.phases[starts[i]]
-                speed = p.scenario.peak_speed
                 set_mass_keep_state(stand, p.scenario.m)
                 if name == "oracle":
                     t = plan.targets[p.index]
@@ -431,6 +429,7 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
                     g = ff.phase_start(T=s.T, A=s.A, h0=s.h0, k_installed=k, sample=i)
                     policy.set_goal(k=g.k, alpha0=g.alpha0, settle_cycle=settle)
                     estimator = est_lib.SpringEstimator(config=est_cfg)
+            speed = stepper.peak_speed(stepper.tick_index)  # this phase's, for the sensor
             stepper.tick(row, raw=True)
             alpha, tau = float(row[_ALPHA]), float(row[_TAU])
             tau_sensed = float(sensor.sensed(tau, peak_speed=speed))
