@@ -284,20 +284,28 @@ def test_gazebo_config_reads_the_authors_logs():
         assert t.sem("k") == pytest.approx(sem, rel=0.2)
 
 
+def committed_variant(variant: str, unknowns: list[str]) -> tuple:
+    """configs/calibrate_gazebo_<variant>.yaml (its unknowns checked) and its committed
+    stand_gazebo_<variant>.yaml, the four logs' targets, and the stand's predictions by
+    log; skips where the authors' logs are not here."""
+    root = Path(__file__).resolve().parents[1] / "configs"
+    cfg = cal.load_calibration(root / f"calibrate_gazebo_{variant}.yaml")
+    assert [u.name for u in cfg.unknowns] == unknowns
+    if not cfg.logs[0].path.exists():
+        pytest.skip("../shared/reference/gazebo-logs is not here")
+    stand = load_stand(root / f"stand_gazebo_{variant}.yaml")
+    targets = [cal.read_target(c, bins=cfg.bins) for c in cfg.logs]
+    return cfg, stand, targets, {p["log"]: p for p in cal.predict(stand, targets)}
+
+
 def test_tilt_config_and_its_stand_reproduce_the_logs_it_claims():
     """configs/calibrate_gazebo_tilt.yaml identifies the lean in place of the offset, and
     its committed stand gives the k* and alpha0* docs/calibrate.md quotes against the
     authors' logs (their own fits): within 5 % and 0.1 rad for the h0 = 0.20 m logs, and
     the known miss on high (k* above the log's by more than 5 %)."""
-    root = Path(__file__).resolve().parents[1] / "configs"
-    cfg = cal.load_calibration(root / "calibrate_gazebo_tilt.yaml")
-    assert [u.name for u in cfg.unknowns] == ["thigh_mass", "foot_friction", "ground_tilt", "kp"]
-    if not cfg.logs[0].path.exists():
-        pytest.skip("../shared/reference/gazebo-logs is not here")
-    stand = load_stand(root / "stand_gazebo_tilt.yaml")
+    cfg, stand, targets, pred = committed_variant(
+        "tilt", ["thigh_mass", "foot_friction", "ground_tilt", "kp"])
     assert stand.torque_offset == 0.0 and stand.ground_tilt > 0.1
-    targets = [cal.read_target(c, bins=cfg.bins) for c in cfg.logs]
-    pred = {p["log"]: p for p in cal.predict(stand, targets)}
     for name in ("baseline", "amp", "freq_high"):
         assert abs(pred[name]["dk_rel"]) < 0.05 and abs(pred[name]["dalpha0"]) < 0.1, name
     assert pred["high"]["dk_rel"] > 0.05
@@ -309,15 +317,9 @@ def test_speed_config_fits_the_logs_and_predicts_the_fastest_left_out():
     quotes (P0 within 5 %, alpha0* within 0.1 rad, k* within 5 % but amp's known miss),
     and calibrated on the three slower logs it predicts freq_high's k* and P0 within 10 %,
     which the constant offset misses (P0 +12.8 %)."""
-    root = Path(__file__).resolve().parents[1] / "configs"
-    cfg = cal.load_calibration(root / "calibrate_gazebo_speed.yaml")
-    assert [u.name for u in cfg.unknowns] == ["thigh_mass", "kp", "torque_offset_speed"]
-    if not cfg.logs[0].path.exists():
-        pytest.skip("../shared/reference/gazebo-logs is not here")
-    stand = load_stand(root / "stand_gazebo_speed.yaml")
+    cfg, stand, targets, pred = committed_variant(
+        "speed", ["thigh_mass", "kp", "torque_offset_speed"])
     assert stand.torque_offset == 0.0 and stand.torque_offset_speed > 3.0
-    targets = [cal.read_target(c, bins=cfg.bins) for c in cfg.logs]
-    pred = {p["log"]: p for p in cal.predict(stand, targets)}
     for name, p in pred.items():
         assert abs(p["dP0_rel"]) < 0.05 and abs(p["dalpha0"]) < 0.1, name
         assert abs(p["twin"]["mean_torque"] - p["log_fit"]["mean_torque"]) < 0.3, name
