@@ -327,6 +327,8 @@ def test_a_stand_file_sets_only_what_it_lists(tmp_path):
         ("kv: true\n", ["kv must be a number"]),
         ("knee_damping: null\n", ["knee_damping is null"]),
         ("sample: during\n", ["sample must be one of after, before", "during"]),
+        ("torque_offset_speed: 150\n", ["torque_offset_speed = 150", "outside [-100, 100]"]),
+        ("torque_offset_speed: fast\n", ["torque_offset_speed must be a number", "fast"]),
         ("- knee_damping: 0.1\n", ["a stand file is a mapping", "list"]),
         ("just text\n", ["a stand file is a mapping", "str"]),
         ("knee_damping: 0.1\nknee_damping: 0.2\n", ["duplicate"]),
