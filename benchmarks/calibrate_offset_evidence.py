@@ -37,9 +37,9 @@ no-spring logs and their scenarios (twin runs with each log's scenario, whole cy
 5. ``phase``: the log's mean torque cycle minus the twin's (calibrated, built-in thigh,
    no offset), N*m, averaged over each tenth of the cycle (phase 0: the base height
    rising through h0), with the twin's mean knee angle there, rad.
-6. ``hip_moment`` (``hip_moment`` below): a candidate for the speed-dependent load, the
-   hip's torque reacting on the slider's carriage, and a scratch slider friction loaded
-   by it.
+6. ``hip_moment`` (``hip_moment`` below): a candidate for the speed-dependent load that
+   fails, the hip's torque reacting on the slider's carriage, and a scratch slider
+   friction loaded by it.
 
 Prints one JSON object. Each stand takes four twin runs; about a minute on 2 cores.
 """
@@ -220,15 +220,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def hip_moment(targets: list, params: object, twin: dict) -> dict:
-    """Part 6: per log, on the calibrated stand without offset (100 Hz ticks over its
-    whole cycles), ``abs_hip_sign_v``: the mean of |hip pitch torque| * sign(base
-    velocity), N*m, a rectified part that any Coulomb friction loaded by the hip's
-    torque would average to; ``need``: the offset the log needs (log minus twin mean
-    torque), with ``need_per_speed`` (over 2*pi*A/T) and ``need_per_abs_hip_sign_v``.
-    Then ``rail_friction``: the same stand with a slider friction loaded by the hip's
-    moment on the carriage, f = -c*|tau_hip|*tanh(v/2 mm/s), c = 5 N per N*m (a Python
-    ``mjcb_passive`` callback, so a scratch model, not a stand parameter): the log minus
-    twin mean torque with it."""
+    """Part 6, a candidate for the speed-dependent load that fails: per log, on the
+    calibrated stand without offset, over its whole cycles, ``abs_hip_sign_v_ticks``:
+    the mean of |hip pitch torque| * sign(base velocity), N*m, sampled at the 100 Hz
+    ticks (after each tick's physics steps, where the logs sample), and
+    ``abs_hip_sign_v_steps``: the same over every physics step (recorded by an
+    ``mjcb_passive`` callback, so one step late). A Coulomb friction loaded by the hip's
+    torque acts at every step and averages to the second. ``need``: the offset the log
+    needs (log minus twin mean torque), over the speed 2*pi*A/T and over the tick value.
+    ``rail_friction_log_minus_twin``: the log minus twin mean torque with a slider friction
+    loaded by the hip's moment, f = -c*|tau_hip|*tanh(v/2 mm/s), c = 5 N per N*m (the
+    callback; a scratch model, not a stand parameter)."""
     import math
 
     import mujoco
@@ -244,14 +246,17 @@ def hip_moment(targets: list, params: object, twin: dict) -> dict:
             st = Stand(params=params)
             m, d = st.model, st.data
             sl, hip = m.joint("slider").dofadr[0], m.actuator("hip_pitch").id
+            steps: list[tuple[float, float]] = []
 
-            def passive(m, d, sl=sl, hip=hip, c=c):
-                d.qfrc_passive[sl] -= c * abs(d.actuator_force[hip]) * math.tanh(d.qvel[sl] / 2e-3)
+            def passive(m, d, sl=sl, hip=hip, c=c, steps=steps):
+                steps.append((abs(d.actuator_force[hip]), d.qvel[sl]))
+                d.qfrc_passive[sl] -= c * steps[-1][0] * math.tanh(d.qvel[sl] / 2e-3)
 
-            mujoco.set_mjcb_passive(passive if c else None)
+            mujoco.set_mjcb_passive(passive)  # the friction acts in the warm-up too
             try:
                 stepper = ex.Stepper(st, sc)
                 stepper.advance(stepper.n_warm)
+                steps.clear()
                 n = round(sc.n_cycles * sc.T * sc.control_rate)
                 rows = np.empty((n, 3))
                 for i in range(n):
@@ -261,11 +266,13 @@ def hip_moment(targets: list, params: object, twin: dict) -> dict:
                 mujoco.set_mjcb_passive(None)
             name = t.case.name
             if not c:
-                rect = float(np.mean(np.abs(rows[:, 1]) * np.sign(rows[:, 2])))
+                ticks = float(np.mean(np.abs(rows[:, 1]) * np.sign(rows[:, 2])))
+                every = np.array(steps)
+                per_step = float(np.mean(every[:, 0] * np.sign(every[:, 1])))
                 need = twin[name]["log_minus_twin_mean"]
-                out[name] = {"abs_hip_sign_v": rect, "need": need,
-                             "need_per_speed": need / sc.peak_speed,
-                             "need_per_abs_hip_sign_v": need / rect}  # fmt: skip
+                out[name] = {"abs_hip_sign_v_ticks": ticks, "abs_hip_sign_v_steps": per_step,
+                             "need": need, "need_per_speed": need / sc.peak_speed,
+                             "need_per_abs_hip_sign_v_ticks": need / ticks}  # fmt: skip
             else:
                 out[name]["rail_friction_log_minus_twin"] = t.mean_torque - float(rows[:, 0].mean())
     return out
