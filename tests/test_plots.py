@@ -4,7 +4,6 @@ late, in forked processes, atomically."""
 from __future__ import annotations
 
 import os
-import signal
 import time
 from pathlib import Path
 
@@ -96,7 +95,10 @@ def _init_that_fails_when_stopped() -> None:
     import does when a signal lands inside it."""
     Path(os.environ["ASPRING_TEST_READY"]).write_text("ready")
     try:
-        signal.pause()  # until close()'s SIGTERM
+        # until close()'s SIGTERM; not signal.pause(), which waits for a further signal
+        # when this one lands between the write and the pause (its handler then runs late)
+        while True:
+            time.sleep(0.01)
     except KeyboardInterrupt:
         raise ImportError("initialization failed") from None
 
