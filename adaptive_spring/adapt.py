@@ -46,6 +46,7 @@ the first cycle from which on every cycle has
 
 from __future__ import annotations
 
+import bisect
 import math
 import threading
 import time
@@ -239,18 +240,13 @@ class TimelineStepper(Stepper):
     def __init__(self, stand: Stand, timeline: Timeline, *, k: float = 0.0, ref: float = 0.0):
         super().__init__(stand, timeline.first, k=k, ref=ref)
         self.timeline = timeline
-        rate = self.scenario.control_rate
-        self._phase_ticks = [(self.n_warm + round(p.start * rate), p.scenario.peak_speed)
-                             for p in timeline.phases]  # fmt: skip
+        self._start_ticks = timeline.start_ticks()
 
     def peak_speed(self, i: int) -> float:
-        """The peak base speed of the phase that tick ``i`` is in (m/s); the phase starts
-        at the tick ``run_policy`` switches it at."""
-        speed = self._phase_ticks[0][1]
-        for start, v in self._phase_ticks[1:]:
-            if i >= start:
-                speed = v
-        return speed
+        """The peak base speed of the phase that tick ``i`` is in (m/s), switching at
+        ``Timeline.start_ticks`` (the warm-up is the first phase's)."""
+        phase = max(bisect.bisect_right(self._start_ticks, i - self.n_warm) - 1, 0)
+        return self.timeline.phases[phase].scenario.peak_speed
 
     def _refs(self, i: int) -> tuple[float, float, np.ndarray]:
         b = i - i % self.BLOCK
@@ -375,7 +371,7 @@ def run_policy(name: str, tl: Timeline, plan: Plan, *, esc: EscConfig | None = N
     esc = esc or EscConfig()
     dt, n = tl.dt, tl.n_ticks
     K = tl.first.K
-    starts = {round(p.start / dt): p.index for p in tl.phases[1:]}
+    starts = {tick: p.index for tick, p in zip(tl.start_ticks()[1:], tl.phases[1:], strict=True)}
     phase_of_tick, cyc_of_tick, _ = tl.cycles()
     if name == "none":
         k, a0 = 0.0, 0.0
@@ -591,7 +587,7 @@ def summarise(result: AdaptResult) -> None:
             a, b = mine["cycles_to_converge"], wo["cycles_to_converge"]
             goals = [g for g in (result.runs["adaptive"].feed_forward or [])
                      if g["sample"] <= end]  # fmt: skip
-            in_phase = [g for g in goals if g["sample"] >= round(p.start / tl.dt)]
+            in_phase = [g for g in goals if g["sample"] >= tl.start_ticks()[p.index]]
             mine.update({
                 "cycles_to_converge_without_map": b,
                 "cycles_saved_by_map": b - a if a is not None and b is not None else None,

@@ -166,6 +166,12 @@ class Timeline:
         """(n_phases,) phase start times, s."""
         return np.array([p.start for p in self.phases])
 
+    def start_ticks(self) -> list[int]:
+        """Each phase's first logged tick (t = tick*dt): the one tick at which everything
+        that runs a timeline (the adapt policies, the bench's scheduled stand) switches
+        phase."""
+        return [round(p.start / self.dt) for p in self.phases]
+
     def phase_of(self, t: np.ndarray) -> np.ndarray:
         """(n,) phase index of times t (s); times before 0 are phase 0."""
         return np.clip(np.searchsorted(self.starts(), t, side="right") - 1, 0, None)

@@ -175,8 +175,8 @@ class SimStand:
             check_stand(schedule, params)
             self.stepper = TimelineStepper(stand, schedule, k=self.params["SPR_K"],
                                            ref=self.ref)
-            self._starts = {round(p.start * self.stepper.scenario.control_rate): p.index
-                            for p in schedule.phases[1:]}
+            self._starts = {tick: p.index for tick, p in
+                            zip(schedule.start_ticks()[1:], schedule.phases[1:], strict=True)}
         for _ in range(self.stepper.n_warm):  # sampled, so a divergence shows at once
             if self._check(self.stepper.tick()):
                 break
