@@ -1,10 +1,12 @@
 """What the calibrated stand's knee torque offset stands in for: evidence for the next step.
 
-    python benchmarks/calibrate_offset_evidence.py [STAND.yaml]  # configs/stand_gazebo.yaml
+    python benchmarks/calibrate_offset_evidence.py [STAND.yaml]  # configs/stand_gazebo_offset.yaml
 
-The Gazebo calibration (``configs/calibrate_gazebo.yaml``) needs ``torque_offset``, a
-sensor term that Gazebo's exact effort cannot have. This measures, on the four authors'
-no-spring logs and their scenarios (twin runs with each log's scenario, whole cycles):
+The constant-offset Gazebo calibration (``configs/calibrate_gazebo_offset.yaml``, the
+default calibration before ``configs/calibrate_gazebo.yaml`` took the speed law this
+found) needs ``torque_offset``, a sensor term that Gazebo's exact effort cannot have.
+This measures, on the four authors' no-spring logs and their scenarios (twin runs with
+each log's scenario, whole cycles):
 
 1. ``mean_torque``: the mean knee torque over whole cycles, N*m, of each log and of the
    twin on a set of stands, all without the offset: the calibrated stand; the
@@ -67,9 +69,9 @@ def main(argv: list[str] | None = None) -> int:
     from adaptive_spring.scenario import Scenario
     from adaptive_spring.stand_params import load_stand
 
-    path = Path(argv[0]) if argv else ROOT / "configs" / "stand_gazebo.yaml"
+    path = Path(argv[0]) if argv else ROOT / "configs" / "stand_gazebo_offset.yaml"
     calibrated = replace(load_stand(path), torque_offset=0.0)
-    cfg = cal.load_calibration(ROOT / "configs" / "calibrate_gazebo.yaml")
+    cfg = cal.load_calibration(ROOT / "configs" / "calibrate_gazebo_offset.yaml")
     targets = [cal.read_target(case) for case in cfg.logs]
     light = replace(calibrated, thigh_mass=0.45)
 

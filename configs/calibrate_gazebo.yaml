@@ -1,20 +1,36 @@
 # Calibrate the twin on the authors' four no-spring Gazebo logs (Belov et al.;
 # ../shared/reference/gazebo-logs/README.md gives their scenarios). Paths are relative to
-# this file. Units: kg, s, m, rad, N*m. `aspring calibrate configs/calibrate_gazebo.yaml`.
+# this file. Units: kg, s, m, rad, N*m. `aspring calibrate configs/calibrate_gazebo.yaml`;
+# its stand is configs/stand_gazebo.yaml.
 #
-# Priors: the sibling stand's URDF (dancher00/stand: thigh 2.06 kg, three 0.54 kg motors,
-# mu = 0.2 on every link) bounds the masses and the friction; its controller differs, so
-# the PD gain is identified too. A knee motor's mass is not identified beside the thigh's:
-# the logs see only their sum (correlation -0.99 when both are free), so the thigh carries it.
+# Identified: the thigh's mass, kp, a knee torque offset proportional to the task's peak
+# base speed 2*pi*A/T (torque_offset_speed), and the slider's Coulomb friction.
+# - The speed law is empirical: the offsets the logs need grow in proportion to the
+#   speed, 4.5-4.8 N*m per m/s (benchmarks/calibrate_offset_evidence.py), and no physical
+#   parameter here reproduces it (docs/calibrate.md). It replaces the constant offset of
+#   calibrate_gazebo_offset.yaml, the default before, which predicts the left-out P0 of
+#   high and freq_high 13 % off.
+# - The slider's friction is the one parameter found that changes k* less at the larger
+#   amplitude than at the smaller (a load of fixed size), which the logs ask for
+#   (benchmarks/calibrate_sensitivity.py).
+# Priors, fixed (the sibling stand's URDF, dancher00/stand):
+# - a 0.54 kg knee motor on the thigh at the knee: its motor3_1 (0.539 kg) is fixed to the
+#   thigh 0.27 m down it and carries the knee joint. Not identified beside the thigh's
+#   mass: the logs see mostly their sum (correlation -0.99 when both are free).
+# - the foot's friction mu = 0.2, the URDF's on every link: the logs do not determine it
+#   (free, it ends on its bound 0.4; at 0 the cost is lower and k* 8-13 % low), and k*
+#   depends on it (docs/calibrate.md).
 name: calibrate_gazebo
 stand:
   sample: before        # the authors' torque is sampled just before each 100 Hz update
   foot_radius: 0.002    # their foot is a mesh that pivots on a point; a 2 cm sphere rolls
+  foot_friction: 0.2    # the sibling URDF's mu on every link
+  knee_motor_mass: 0.54 # kg: the sibling URDF's knee motor, on the thigh at the knee
 identify:
-  thigh_mass: {min: 0.2, max: 2.5, initial: 0.45}      # kg; built-in 0.45
-  foot_friction: {min: 0.0, max: 0.4, initial: 0.2}    # built-in 0 (frictionless)
-  torque_offset: {min: -4.0, max: 4.0, initial: 0.0}   # N*m
-  kp: {min: 100, max: 1500, initial: 300}              # N*m/rad; the paper's 300
+  thigh_mass: {min: 0.2, max: 2.5, initial: 0.45}            # kg; built-in 0.45
+  kp: {min: 100, max: 1500, initial: 300}                    # N*m/rad; the paper's 300
+  torque_offset_speed: {min: -20, max: 20, initial: 0.0}     # N*m per m/s of 2*pi*A/T
+  slider_frictionloss: {min: 0, max: 10, initial: 1.0}       # N; built-in 0
 solver: {max_nfev: 20, diff_step: 0.02, bins: 50}
 logs:
   - name: baseline

@@ -1,7 +1,7 @@
 # Calibrate the twin on the authors' four no-spring Gazebo logs (Belov et al.;
 # ../shared/reference/gazebo-logs/README.md gives their scenarios). Paths are relative to
-# this file. Units: kg, s, m, rad, N*m. Like calibrate_gazebo.yaml, but the foot radius is
-# identified too, from the built-in 2 cm sphere.
+# this file. Units: kg, s, m, rad, N*m. Like calibrate_gazebo_offset.yaml, but the foot
+# radius is identified too, from the built-in 2 cm sphere.
 #
 # Priors: the sibling stand's URDF (dancher00/stand: thigh 2.06 kg, three 0.54 kg motors,
 # mu = 0.2 on every link) bounds the masses and the friction; its controller differs, so

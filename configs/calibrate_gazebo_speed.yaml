@@ -1,17 +1,12 @@
-# Calibrate the twin on the authors' four no-spring Gazebo logs, as calibrate_gazebo.yaml
-# does, with the constant torque offset replaced by one proportional to the task's peak
-# base speed 2*pi*A/T (torque_offset_speed), the knee motor of the sibling URDF on the
-# thigh at the knee, and the slider's Coulomb friction identified.
-# - The speed law is empirical: the offsets the logs need on the calibrated stand grow in
-#   proportion to the speed, 4.5-4.8 N*m per m/s (benchmarks/calibrate_offset_evidence.py),
-#   and no physical parameter here reproduces it (docs/calibrate.md).
-# - The knee motor is a prior, fixed: the sibling URDF's motor3_1 (0.539 kg) is fixed to
-#   the thigh 0.27 m down it, at the knee.
-# - The slider's friction is the one parameter found that changes k* less at the larger
-#   amplitude than at the smaller (a load of fixed size), which the logs ask for.
-# - The foot's friction is a prior, fixed at the sibling URDF's mu = 0.2: the logs do not
-#   determine it (free, it ends on its bound 0.4; at 0 the cost is lower and k* 9-14 %
-#   low), and k* depends on it (docs/calibrate.md).
+# Calibrate the twin on the authors' four no-spring Gazebo logs with the speed law alone:
+# calibrate_gazebo.yaml without the knee motor and the slider's friction, i.e.
+# calibrate_gazebo_offset.yaml with the constant torque offset replaced by one
+# proportional to the task's peak base speed 2*pi*A/T (torque_offset_speed). That law is
+# empirical: the offsets the logs need on the calibrated stand grow in proportion to the
+# speed, 4.5-4.8 N*m per m/s (benchmarks/calibrate_offset_evidence.py), and no physical
+# parameter here reproduces it (docs/calibrate.md). The foot's friction is a prior, fixed at the sibling URDF's
+# mu = 0.2: the logs do not determine it (free, it ends on its bound 0.4; at 0 the cost is
+# lower and k* 9-14 % low), and k* depends on it (docs/calibrate.md).
 # `aspring calibrate configs/calibrate_gazebo_speed.yaml`; its stand is
 # configs/stand_gazebo_speed.yaml. Paths are relative to this file; SI units, rad.
 name: calibrate_gazebo_speed
@@ -19,12 +14,10 @@ stand:
   sample: before        # the authors' torque is sampled just before each 100 Hz update
   foot_radius: 0.002    # their foot is a mesh that pivots on a point; a 2 cm sphere rolls
   foot_friction: 0.2    # the sibling URDF's mu on every link
-  knee_motor_mass: 0.54 # kg: the sibling URDF's knee motor, on the thigh at the knee
 identify:
   thigh_mass: {min: 0.2, max: 2.5, initial: 0.45}            # kg; built-in 0.45
   kp: {min: 100, max: 1500, initial: 300}                    # N*m/rad; the paper's 300
   torque_offset_speed: {min: -20, max: 20, initial: 0.0}     # N*m per m/s of 2*pi*A/T
-  slider_frictionloss: {min: 0, max: 10, initial: 1.0}       # N; built-in 0
 solver: {max_nfev: 20, diff_step: 0.02, bins: 50}
 logs:
   - name: baseline

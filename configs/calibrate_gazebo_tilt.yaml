@@ -1,9 +1,10 @@
-# Calibrate the twin on the authors' four no-spring Gazebo logs, as calibrate_gazebo.yaml
-# does, with no torque-sensor offset: the foot's reaction leans instead (ground_tilt, the
-# foot held at the edge of its friction cone), beside a sticking foot and a heavier leg.
-# Every parameter is physical; the start is calibrate_gazebo.yaml's (the built-in stand,
-# the URDF's mu = 0.2, the paper's kp). `aspring calibrate configs/calibrate_gazebo_tilt.yaml`;
-# docs/calibrate.md compares the two. Paths are relative to this file; SI units, rad.
+# Calibrate the twin on the authors' four no-spring Gazebo logs, as
+# calibrate_gazebo_offset.yaml does, with no torque-sensor offset: the foot's reaction
+# leans instead (ground_tilt, the foot held at the edge of its friction cone), beside a
+# sticking foot and a heavier leg. Every parameter is physical; the start is
+# calibrate_gazebo_offset.yaml's (the built-in stand, the URDF's mu = 0.2, the paper's
+# kp). `aspring calibrate configs/calibrate_gazebo_tilt.yaml`; docs/calibrate.md compares
+# them. Paths are relative to this file; SI units, rad.
 name: calibrate_gazebo_tilt
 stand:
   sample: before        # the authors' torque is sampled just before each 100 Hz update

@@ -285,15 +285,16 @@ def test_gazebo_config_reads_the_authors_logs():
 
 
 def committed_variant(variant: str, unknowns: list[str]) -> tuple:
-    """configs/calibrate_gazebo_<variant>.yaml (its unknowns checked) and its committed
-    stand_gazebo_<variant>.yaml, the four logs' targets, and the stand's predictions by
-    log; skips where the authors' logs are not here."""
+    """configs/calibrate_gazebo_<variant>.yaml (``""``: calibrate_gazebo.yaml; its unknowns
+    checked) and its committed stand_gazebo_<variant>.yaml, the four logs' targets, and the
+    stand's predictions by log; skips where the authors' logs are not here."""
     root = Path(__file__).resolve().parents[1] / "configs"
-    cfg = cal.load_calibration(root / f"calibrate_gazebo_{variant}.yaml")
+    suffix = f"_{variant}" if variant else ""
+    cfg = cal.load_calibration(root / f"calibrate_gazebo{suffix}.yaml")
     assert [u.name for u in cfg.unknowns] == unknowns
     if not cfg.logs[0].path.exists():
         pytest.skip("../shared/reference/gazebo-logs is not here")
-    stand = load_stand(root / f"stand_gazebo_{variant}.yaml")
+    stand = load_stand(root / f"stand_gazebo{suffix}.yaml")
     targets = [cal.read_target(c, bins=cfg.bins) for c in cfg.logs]
     return cfg, stand, targets, {p["log"]: p for p in cal.predict(stand, targets)}
 
@@ -311,15 +312,15 @@ def test_tilt_config_and_its_stand_reproduce_the_logs_it_claims():
     assert pred["high"]["dk_rel"] > 0.05
 
 
-def test_speed_config_fits_the_logs_and_predicts_the_fastest_left_out():
-    """configs/calibrate_gazebo_speed.yaml (a torque offset proportional to the task's peak
+def test_gazebo_config_fits_the_logs_and_predicts_the_fastest_left_out():
+    """configs/calibrate_gazebo.yaml (a torque offset proportional to the task's peak
     speed, no constant one; the sibling URDF's knee motor; the slider's friction): its
-    committed stand gives the figures docs/calibrate.md quotes (k* within 5 % for all
-    four logs, P0 within 6 %, alpha0* within 0.1 rad but baseline's known miss), and
-    calibrated on the three slower logs it predicts freq_high's k* and P0 within 10 %,
+    committed stand gives the figures README and docs/calibrate.md quote (k* within 5 %
+    for all four logs, P0 within 6 %, alpha0* within 0.1 rad but baseline's known miss),
+    and calibrated on the three slower logs it predicts freq_high's k* and P0 within 10 %,
     which the constant offset misses (P0 +12.8 %)."""
     cfg, stand, targets, pred = committed_variant(
-        "speed", ["thigh_mass", "kp", "torque_offset_speed", "slider_frictionloss"])
+        "", ["thigh_mass", "kp", "torque_offset_speed", "slider_frictionloss"])
     assert stand.torque_offset == 0.0 and stand.torque_offset_speed > 3.0
     assert stand.knee_motor_mass == 0.54 and stand.slider_frictionloss > 0.5
     for name, p in pred.items():
@@ -333,6 +334,34 @@ def test_speed_config_fits_the_logs_and_predicts_the_fastest_left_out():
     (p,) = cal.predict(res.stand, [targets[-1]])
     assert p["log"] == "freq_high"
     assert abs(p["dk_rel"]) < 0.10 and abs(p["dP0_rel"]) < 0.10, p
+
+
+def test_speed_law_alone_misses_amp():
+    """configs/calibrate_gazebo_speed.yaml, the default without the knee motor and the
+    slider's friction: its committed stand gives the figures the README quotes (P0 within
+    5 %, alpha0* within 0.1 rad, k* within 5 % but amp's known miss)."""
+    cfg, stand, targets, pred = committed_variant(
+        "speed", ["thigh_mass", "kp", "torque_offset_speed"])
+    assert stand.torque_offset == 0.0 and stand.slider_frictionloss == 0.0
+    for name, p in pred.items():
+        assert abs(p["dP0_rel"]) < 0.05 and abs(p["dalpha0"]) < 0.1, name
+    for name in ("baseline", "high", "freq_high"):
+        assert abs(pred[name]["dk_rel"]) < 0.05, name
+    assert -0.07 < pred["amp"]["dk_rel"] < -0.05
+
+
+def test_constant_offset_config_and_its_known_misses():
+    """configs/calibrate_gazebo_offset.yaml, the default before: its committed stand gives
+    the misses the README quotes (k* of baseline and amp more than 5 % low, high's
+    alpha0* more than 0.1 rad over), and meets the rest."""
+    cfg, stand, targets, pred = committed_variant(
+        "offset", ["thigh_mass", "foot_friction", "torque_offset", "kp"])
+    assert stand.torque_offset > 1.0 and stand.torque_offset_speed == 0.0
+    assert -0.07 < pred["baseline"]["dk_rel"] < -0.05 and -0.07 < pred["amp"]["dk_rel"] < -0.05
+    assert abs(pred["high"]["dk_rel"]) < 0.05 and abs(pred["freq_high"]["dk_rel"]) < 0.05
+    assert 0.1 < pred["high"]["dalpha0"] < 0.2
+    for name in ("baseline", "amp", "freq_high"):
+        assert abs(pred[name]["dalpha0"]) < 0.1, name
 
 
 def test_multi_start_runs_each_start_and_keeps_the_best(tmp_path, offset_log):
