@@ -2,8 +2,8 @@
 
     python benchmarks/calibrate_sensitivity.py [STAND.yaml] [--json]
 
-Around a stand (default: the speed config's stand before it had the knee motor and the
-slider's friction, thigh 1.14 kg, kp 497, ``torque_offset_speed`` 4.88), it moves one
+Around a stand (default ``configs/stand_gazebo_speed.yaml``, the speed law alone: the
+default calibration without the knee motor and the slider's friction), it moves one
 parameter at a time to the value in ``MOVES`` and runs the twin on the four logs of
 ``configs/calibrate_gazebo.yaml``, fitted by ``aspring fit``'s rules (whole cycles of
 the window, the sampling instant of the stand). It prints each log's k* gap to the log's
@@ -24,10 +24,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# the speed config's stand before the knee motor and the slider's friction (measured
-# by `aspring calibrate` with those two left out; docs/calibrate.md)
-START = {"sample": "before", "foot_radius": 0.002, "foot_friction": 0.2,
-         "thigh_mass": 1.1412, "kp": 497.44, "torque_offset_speed": 4.884}  # fmt: skip
 MOVES = (
     {"thigh_mass": 1.3}, {"kp": 550.0}, {"kv": 3.0}, {"shin_mass": 0.6}, {"shin_com": 0.2},
     {"thigh_com": 0.2}, {"knee_motor_mass": 0.5}, {"foot_mass": 0.2}, {"hip_mass": 1.0},
@@ -42,9 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     as_json = "--json" in argv
     paths = [a for a in argv if a != "--json"]
     from adaptive_spring import calibrate as cal
-    from adaptive_spring.stand_params import default_stand, load_stand
+    from adaptive_spring.stand_params import load_stand
 
-    base = load_stand(Path(paths[0])) if paths else replace(default_stand(), **START)
+    base = load_stand(Path(paths[0]) if paths else ROOT / "configs" / "stand_gazebo_speed.yaml")
     cfg = cal.load_calibration(ROOT / "configs" / "calibrate_gazebo.yaml")
     if not cfg.logs[0].path.exists():
         print("../shared/reference/gazebo-logs is not here", file=sys.stderr)
