@@ -2,8 +2,8 @@
 
     python benchmarks/calibrate_sensitivity.py [STAND.yaml] [--json]
 
-Around a stand (default ``configs/stand_gazebo_speed.yaml``, the speed law alone: the
-default calibration without the knee motor and the slider's friction), it moves one
+Around a stand (default ``configs/stand_gazebo_speed.yaml``, the speed law alone:
+calibrate_gazebo_slider.yaml without the knee motor and the slider's friction), it moves one
 parameter at a time to the value in ``MOVES`` and runs the twin on the four logs of
 ``configs/calibrate_gazebo.yaml``, fitted by ``aspring fit``'s rules (whole cycles of
 the window, the sampling instant of the stand). It prints each log's k* gap to the log's

@@ -4,15 +4,16 @@
 # its stand is configs/stand_gazebo.yaml.
 #
 # Identified: the thigh's mass, kp, a knee torque offset proportional to the task's peak
-# base speed 2*pi*A/T (torque_offset_speed), and the slider's Coulomb friction.
+# base speed 2*pi*A/T (torque_offset_speed), and the knee's viscous damping.
 # - The speed law is empirical: the offsets the logs need grow in proportion to the
 #   speed, 4.5-4.8 N*m per m/s (benchmarks/calibrate_offset_evidence.py), and no physical
 #   parameter here reproduces it (docs/calibrate.md). It replaces the constant offset of
-#   calibrate_gazebo_offset.yaml, the default before, which predicts the left-out P0 of
-#   high and freq_high 13 % off.
-# - The slider's friction is the one parameter found that changes k* less at the larger
-#   amplitude than at the smaller (a load of fixed size), which the logs ask for
-#   (benchmarks/calibrate_sensitivity.py).
+#   calibrate_gazebo_offset.yaml, which predicts the left-out P0 of high and freq_high
+#   13 % off.
+# - The knee's damping is an effective loss: the sibling URDF declares none. With it the
+#   cost is lower than with the slider's Coulomb friction in its place
+#   (calibrate_gazebo_slider.yaml, the default before: 453.6 against 462.1), and
+#   baseline's alpha0* comes within 0.1 rad (docs/calibrate.md).
 # Priors, fixed (the sibling stand's URDF, dancher00/stand):
 # - a 0.54 kg knee motor on the thigh at the knee: its motor3_1 (0.539 kg) is fixed to the
 #   thigh 0.27 m down it and carries the knee joint. Not identified beside the thigh's
@@ -30,7 +31,7 @@ identify:
   thigh_mass: {min: 0.2, max: 2.5, initial: 0.45}            # kg; built-in 0.45
   kp: {min: 100, max: 1500, initial: 300}                    # N*m/rad; the paper's 300
   torque_offset_speed: {min: -20, max: 20, initial: 0.0}     # N*m per m/s of 2*pi*A/T
-  slider_frictionloss: {min: 0, max: 10, initial: 1.0}       # N; built-in 0
+  knee_damping: {min: 0, max: 2, initial: 0.1}               # N*m*s/rad; built-in 0
 solver: {max_nfev: 20, diff_step: 0.02, bins: 50}
 logs:
   - name: baseline

@@ -1,5 +1,5 @@
 # Calibrate the twin on the authors' four no-spring Gazebo logs with the speed law alone:
-# calibrate_gazebo.yaml without the knee motor and the slider's friction, i.e.
+# calibrate_gazebo_slider.yaml without the knee motor and the slider's friction, i.e.
 # calibrate_gazebo_offset.yaml with the constant torque offset replaced by one
 # proportional to the task's peak base speed 2*pi*A/T (torque_offset_speed). That law is
 # empirical: the offsets the logs need on the calibrated stand grow in proportion to the

@@ -314,21 +314,20 @@ def test_tilt_config_and_its_stand_reproduce_the_logs_it_claims():
 
 def test_gazebo_config_fits_the_logs_and_predicts_the_fastest_left_out():
     """configs/calibrate_gazebo.yaml (a torque offset proportional to the task's peak
-    speed, no constant one; the sibling URDF's knee motor; the slider's friction): its
-    committed stand gives the figures README and docs/calibrate.md quote (k* within 5 %
-    for all four logs, P0 within 6 %, alpha0* within 0.1 rad but baseline's known miss),
-    and calibrated on the three slower logs it predicts freq_high's k* and P0 within 10 %,
-    which the constant offset misses (P0 +12.8 %)."""
+    speed, no constant one; the sibling URDF's knee motor; the knee's viscous damping):
+    its committed stand gives the figures README and docs/calibrate.md quote (k* within
+    5 % and alpha0* within 0.1 rad for all four logs, P0 within 7 %), and calibrated on
+    the three slower logs it predicts freq_high's k* and P0 within 10 %, which the
+    constant offset misses (P0 +12.8 %)."""
     cfg, stand, targets, pred = committed_variant(
-        "", ["thigh_mass", "kp", "torque_offset_speed", "slider_frictionloss"])
+        "", ["thigh_mass", "kp", "torque_offset_speed", "knee_damping"])
     assert stand.torque_offset == 0.0 and stand.torque_offset_speed > 3.0
-    assert stand.knee_motor_mass == 0.54 and stand.slider_frictionloss > 0.5
+    assert stand.knee_motor_mass == 0.54 and stand.knee_damping > 0.2
+    assert stand.slider_frictionloss == 0.0
     for name, p in pred.items():
-        assert abs(p["dk_rel"]) < 0.05 and abs(p["dP0_rel"]) < 0.06, name
-        assert abs(p["twin"]["mean_torque"] - p["log_fit"]["mean_torque"]) < 0.35, name
-    for name in ("amp", "high", "freq_high"):
-        assert abs(pred[name]["dalpha0"]) < 0.1, name
-    assert -0.12 < pred["baseline"]["dalpha0"] < -0.1
+        assert abs(p["dk_rel"]) < 0.05 and abs(p["dalpha0"]) < 0.1, name
+        assert abs(p["dP0_rel"]) < 0.07, name
+        assert abs(p["twin"]["mean_torque"] - p["log_fit"]["mean_torque"]) < 0.45, name
     slow = [t for t in targets if t.case.name != "freq_high"]
     res = cal.calibrate(cfg, nthread=2, targets=slow)
     (p,) = cal.predict(res.stand, [targets[-1]])
@@ -336,10 +335,28 @@ def test_gazebo_config_fits_the_logs_and_predicts_the_fastest_left_out():
     assert abs(p["dk_rel"]) < 0.10 and abs(p["dP0_rel"]) < 0.10, p
 
 
+def test_slider_friction_config_and_its_known_miss():
+    """configs/calibrate_gazebo_slider.yaml, the default before (the slider's Coulomb
+    friction in place of the knee's damping): its committed stand gives the figures the
+    README quotes (k* within 5 %, P0 within 6 %, alpha0* within 0.1 rad but baseline's
+    known miss by 0.004 rad)."""
+    cfg, stand, targets, pred = committed_variant(
+        "slider", ["thigh_mass", "kp", "torque_offset_speed", "slider_frictionloss"])
+    assert stand.torque_offset == 0.0 and stand.torque_offset_speed > 3.0
+    assert stand.knee_motor_mass == 0.54 and stand.slider_frictionloss > 0.5
+    assert stand.knee_damping == 0.0
+    for name, p in pred.items():
+        assert abs(p["dk_rel"]) < 0.05 and abs(p["dP0_rel"]) < 0.06, name
+        assert abs(p["twin"]["mean_torque"] - p["log_fit"]["mean_torque"]) < 0.35, name
+    for name in ("amp", "high", "freq_high"):
+        assert abs(pred[name]["dalpha0"]) < 0.1, name
+    assert -0.12 < pred["baseline"]["dalpha0"] < -0.1
+
+
 def test_speed_law_alone_misses_amp():
-    """configs/calibrate_gazebo_speed.yaml, the default without the knee motor and the
-    slider's friction: its committed stand gives the figures the README quotes (P0 within
-    5 %, alpha0* within 0.1 rad, k* within 5 % but amp's known miss)."""
+    """configs/calibrate_gazebo_speed.yaml, calibrate_gazebo_slider.yaml without the knee
+    motor and the slider's friction: its committed stand gives the figures the README
+    quotes (P0 within 5 %, alpha0* within 0.1 rad, k* within 5 % but amp's known miss)."""
     cfg, stand, targets, pred = committed_variant(
         "speed", ["thigh_mass", "kp", "torque_offset_speed"])
     assert stand.torque_offset == 0.0 and stand.slider_frictionloss == 0.0
