@@ -335,6 +335,20 @@ def test_gazebo_config_fits_the_logs_and_predicts_the_fastest_left_out():
     assert abs(p["dk_rel"]) < 0.10 and abs(p["dP0_rel"]) < 0.10, p
 
 
+def test_gazebo_config_reproduces_its_committed_stand():
+    """Calibrating configs/calibrate_gazebo.yaml on the four logs gives the committed
+    configs/stand_gazebo.yaml (each parameter within a tenth of its standard deviation),
+    no warning, and the cost the README quotes (6442.85 -> 453.648, to 0.01 %)."""
+    cfg, stand, targets, _ = committed_variant(
+        "", ["thigh_mass", "kp", "torque_offset_speed", "knee_damping"])
+    res = cal.calibrate(cfg, nthread=2, targets=targets)
+    assert res.warnings == []
+    for est in res.params:
+        assert abs(est.value - getattr(stand, est.name)) < 0.1 * est.std, est
+    assert res.cost_before == pytest.approx(6442.85, rel=1e-4)
+    assert res.cost_after == pytest.approx(453.648, rel=1e-4)
+
+
 def test_slider_friction_config_and_its_known_miss():
     """configs/calibrate_gazebo_slider.yaml, the default before (the slider's Coulomb
     friction in place of the knee's damping): its committed stand gives the figures the
