@@ -587,7 +587,8 @@ def summarise(result: AdaptResult) -> None:
             a, b = mine["cycles_to_converge"], wo["cycles_to_converge"]
             goals = [g for g in (result.runs["adaptive"].feed_forward or [])
                      if g["sample"] <= end]  # fmt: skip
-            in_phase = [g for g in goals if g["sample"] >= tl.start_ticks()[p.index]]
+            start = tl.start_ticks()[p.index]
+            in_phase = [g for g in goals if g["sample"] >= start]
             mine.update({
                 "cycles_to_converge_without_map": b,
                 "cycles_saved_by_map": b - a if a is not None and b is not None else None,
